@@ -1,0 +1,1 @@
+"""Orchestration: CLI, execution loop, job pool, progress, store, resume, report, diff."""
