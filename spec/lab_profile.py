@@ -1,16 +1,84 @@
 """The lab profile (``--profile FILE`` or the plan's ``zenoh:`` section): topics and frames.
 
 Shared by the zenoh and replay backends so that a lab replays exactly what it recorded.
+Every key is optional; the defaults fit a Nav2 robot with a vrpn_mocap motion-capture
+system behind zenoh-bridge-ros2dds (docs/zenoh.md).
 """
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
 
 
-class LabProfile(BaseModel):
-    """How a lab's robot and motion-capture system appear on the wire (docs/zenoh.md)."""
-
+class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    convention: str = Field("ros2dds", description="Key convention: ros2dds or rmw_zenoh.")
+
+class Topics(_Strict):
+    """ROS 2 topic names (with or without the leading slash)."""
+
+    goal: str = Field("goal_pose", description="geometry_msgs/PoseStamped goals (Nav2 default).")
+    ground_truth: str = Field(
+        "vrpn_mocap/robot/pose", description="geometry_msgs/PoseStamped from motion capture."
+    )
+    odom: str | None = Field("odom", description="nav_msgs/Odometry of the robot, or null.")
+    map: str | None = Field("map", description="nav_msgs/OccupancyGrid of the robot, or null.")
+    temperature: str | None = Field(None, description="sensor_msgs/Temperature, or null.")
+    humidity: str | None = Field(None, description="sensor_msgs/RelativeHumidity, or null.")
+    illuminance: str | None = Field(None, description="sensor_msgs/Illuminance, or null.")
+    battery: str | None = Field(None, description="sensor_msgs/BatteryState, or null.")
+
+
+class Timeouts(_Strict):
+    """Fault limits in seconds."""
+
+    ground_truth_gap: float = Field(
+        0.5, gt=0, description="s without ground truth during a trial -> infrastructure error."
+    )
+    robot_silence: float = Field(
+        5.0, gt=0, description="s without odometry from the robot -> infrastructure error."
+    )
+    goal: float = Field(120.0, gt=0, description="s allowed to reach one goal.")
+
+
+class StaticTransform(_Strict):
+    """A planar rigid transform: pose of the source frame's origin in the target frame."""
+
+    x: float = Field(0.0, description="m")
+    y: float = Field(0.0, description="m")
+    theta: float = Field(0.0, description="deg")
+
+
+class LabProfile(_Strict):
+    """How a lab's robot and motion-capture system appear on the wire."""
+
+    convention: Literal["ros2dds", "rmw_zenoh"] = Field(
+        "ros2dds",
+        description="Key convention: zenoh-bridge-ros2dds (topic names) or rmw_zenoh keys.",
+    )
+    namespace: str = Field("", description="Bridge namespace or ROS namespace prefix.")
+    domain_id: int = Field(0, ge=0, le=232, description="ROS domain id (rmw_zenoh keys).")
+    frame_id: str = Field("map", description="frame_id of the goals sent to the robot.")
+    topics: Topics = Field(default_factory=Topics, description="Topic names.")
+    timeouts: Timeouts = Field(default_factory=Timeouts, description="Fault limits.")
+    map_from_facility: StaticTransform = Field(
+        default_factory=StaticTransform,
+        description="Pose of the facility (motion-capture) frame in the robot's map frame.",
+    )
+    ground_truth_from_facility: StaticTransform = Field(
+        default_factory=StaticTransform,
+        description="Pose of the facility frame in the ground-truth topic's frame (replay).",
+    )
+    return_mode: Literal["drive", "operator"] = Field(
+        "drive",
+        alias="return",
+        description="How the robot gets back to P0 between trials: a goal, or the operator.",
+    )
+    start_tolerance: float = Field(
+        0.05, gt=0, description="m: the robot must be this close to P0 before a trial starts."
+    )
+    pass_through_radius: float | None = Field(
+        None, gt=0, description="m: next goal of a continuous path when this close (default: plan)."
+    )
