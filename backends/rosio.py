@@ -1,0 +1,232 @@
+"""ROS 2 message helpers on rosbags' typestore (ROS 2 Jazzy), shared by every backend.
+
+Builds and decodes the standard messages isoplan exchanges with robots and writes into run
+bags (docs/architecture.md, "Run bag"): ``geometry_msgs/msg/PoseStamped``,
+``nav_msgs/msg/Odometry``, ``nav_msgs/msg/OccupancyGrid`` and ``std_msgs/msg/String``.
+Poses are planar ``(x_m, y_m, theta_deg)`` as in :mod:`isoplan.spec.trial`; times are
+integer nanoseconds (``header.stamp``). rosbags is imported on first use only, so importing
+this module is cheap.
+
+Example::
+
+    from isoplan.backends import rosio
+    raw = rosio.serialize(rosio.pose_stamped(1_500_000_000, 1.0, 2.0, 90.0, "facility"))
+    t_ns, x, y, theta_deg = rosio.decode_pose(rosio.deserialize(raw, rosio.POSE_STAMPED))
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+from isoplan.spec.errors import BackendProtocolError
+from isoplan.spec.trial import OccupancyGrid, Pose2
+
+POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
+ODOMETRY = "nav_msgs/msg/Odometry"
+OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
+STRING = "std_msgs/msg/String"
+
+__all__ = [
+    "ODOMETRY",
+    "OCCUPANCY_GRID",
+    "POSE_STAMPED",
+    "STRING",
+    "decode_grid",
+    "decode_odometry",
+    "decode_pose",
+    "decode_string",
+    "deserialize",
+    "occupancy_grid",
+    "odometry",
+    "pose_stamped",
+    "quaternion_from_yaw",
+    "serialize",
+    "stamp_ns",
+    "string_msg",
+    "typestore",
+    "yaw_from_quaternion",
+]
+
+
+@functools.cache
+def typestore() -> Any:
+    """The ROS 2 Jazzy typestore of rosbags (built once per process)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
+def _type(name: str) -> Any:
+    return typestore().types[name]
+
+
+# --- angles ---------------------------------------------------------------------------
+
+
+def quaternion_from_yaw(theta_deg: float) -> tuple[float, float, float, float]:
+    """Unit quaternion ``(qx, qy, qz, qw)`` of a rotation by ``theta_deg`` about +z."""
+    half = math.radians(theta_deg) / 2.0
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+def yaw_from_quaternion(qx: Any, qy: Any, qz: Any, qw: Any) -> Any:
+    """Heading in degrees (-180, 180] of a quaternion projected onto the floor plane.
+
+    The yaw of the z-y-x (yaw-pitch-roll) decomposition, i.e. the direction of the rotated
+    x axis in the x-y plane. Works on scalars and numpy arrays; a non-normalised quaternion
+    gives the same yaw as its normalised form (the formula is scale invariant).
+    """
+    num = 2.0 * (np.multiply(qw, qz) + np.multiply(qx, qy))
+    den = np.square(qw) + np.square(qx) - np.square(qy) - np.square(qz)
+    yaw = np.degrees(np.arctan2(num, den))
+    return float(yaw) if np.ndim(yaw) == 0 else yaw
+
+
+# --- time -----------------------------------------------------------------------------
+
+
+def _stamp(t_ns: int) -> Any:
+    t_ns = int(t_ns)
+    if t_ns < 0:
+        raise ValueError(f"ROS time stamps cannot be negative: {t_ns} ns")
+    return _type("builtin_interfaces/msg/Time")(
+        sec=t_ns // 1_000_000_000, nanosec=t_ns % 1_000_000_000
+    )
+
+
+def _header(t_ns: int, frame_id: str) -> Any:
+    return _type("std_msgs/msg/Header")(stamp=_stamp(t_ns), frame_id=frame_id)
+
+
+def stamp_ns(msg: Any) -> int:
+    """``header.stamp`` of a stamped message in integer nanoseconds."""
+    stamp = msg.header.stamp
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+# --- builders -------------------------------------------------------------------------
+
+
+def _pose(x: float, y: float, theta_deg: float) -> Any:
+    qx, qy, qz, qw = quaternion_from_yaw(theta_deg)
+    return _type("geometry_msgs/msg/Pose")(
+        position=_type("geometry_msgs/msg/Point")(x=float(x), y=float(y), z=0.0),
+        orientation=_type("geometry_msgs/msg/Quaternion")(x=qx, y=qy, z=qz, w=qw),
+    )
+
+
+def pose_stamped(t_ns: int, x: float, y: float, theta_deg: float, frame_id: str) -> Any:
+    """A ``geometry_msgs/msg/PoseStamped`` of the planar pose at ``t_ns``."""
+    return _type(POSE_STAMPED)(header=_header(t_ns, frame_id), pose=_pose(x, y, theta_deg))
+
+
+def odometry(
+    t_ns: int,
+    x: float,
+    y: float,
+    theta_deg: float,
+    frame_id: str = "odom",
+    child_frame_id: str = "base_link",
+    vx: float = 0.0,
+    vy: float = 0.0,
+    wz_deg: float = 0.0,
+) -> Any:
+    """A ``nav_msgs/msg/Odometry``: planar pose in ``frame_id``, twist in ``child_frame_id``.
+
+    ``vx``, ``vy`` in m/s and ``wz_deg`` in deg/s; covariances are zero (unknown).
+    """
+    vec = _type("geometry_msgs/msg/Vector3")
+    twist = _type("geometry_msgs/msg/Twist")(
+        linear=vec(x=float(vx), y=float(vy), z=0.0),
+        angular=vec(x=0.0, y=0.0, z=math.radians(wz_deg)),
+    )
+    return _type(ODOMETRY)(
+        header=_header(t_ns, frame_id),
+        child_frame_id=child_frame_id,
+        pose=_type("geometry_msgs/msg/PoseWithCovariance")(
+            pose=_pose(x, y, theta_deg), covariance=np.zeros(36)
+        ),
+        twist=_type("geometry_msgs/msg/TwistWithCovariance")(twist=twist, covariance=np.zeros(36)),
+    )
+
+
+def occupancy_grid(grid: OccupancyGrid, t_ns: int, frame_id: str = "map") -> Any:
+    """A ``nav_msgs/msg/OccupancyGrid`` of ``grid`` (same row order: row 0 at the origin)."""
+    data = np.asarray(grid.data)
+    if data.ndim != 2:
+        raise ValueError(f"occupancy grid data must be 2-D (rows, cols), got shape {data.shape}")
+    rows, cols = data.shape
+    info = _type("nav_msgs/msg/MapMetaData")(
+        map_load_time=_stamp(t_ns),
+        resolution=float(grid.resolution),
+        width=cols,
+        height=rows,
+        origin=_pose(*grid.origin),
+    )
+    flat = np.ascontiguousarray(data, dtype=np.int8).reshape(-1)
+    return _type(OCCUPANCY_GRID)(header=_header(t_ns, frame_id), info=info, data=flat)
+
+
+def string_msg(text: str) -> Any:
+    """A ``std_msgs/msg/String``."""
+    return _type(STRING)(data=text)
+
+
+# --- wire format ----------------------------------------------------------------------
+
+
+def serialize(msg: Any) -> bytes:
+    """CDR bytes (little endian, with the 4-byte encapsulation header) of a message."""
+    return bytes(typestore().serialize_cdr(msg, msg.__msgtype__))
+
+
+def deserialize(data: bytes | memoryview, msgtype: str) -> Any:
+    """Decode CDR bytes of ``msgtype``; raises ``BackendProtocolError`` when they do not parse."""
+    try:
+        return typestore().deserialize_cdr(bytes(data), msgtype)
+    except Exception as exc:  # rosbags raises assorted errors on malformed CDR
+        raise BackendProtocolError(f"cannot decode {len(data)} bytes as {msgtype}: {exc}") from exc
+
+
+# --- decoders -------------------------------------------------------------------------
+
+
+def _planar(pose: Any) -> tuple[float, float, float]:
+    q = pose.orientation
+    if q.x == q.y == q.z == q.w == 0.0:
+        raise BackendProtocolError("pose has an all-zero quaternion (no orientation)")
+    return float(pose.position.x), float(pose.position.y), yaw_from_quaternion(q.x, q.y, q.z, q.w)
+
+
+def decode_pose(msg: Any) -> tuple[int, float, float, float]:
+    """``(t_ns, x, y, theta_deg)`` of a ``PoseStamped`` (header stamp, planar projection)."""
+    return (stamp_ns(msg), *_planar(msg.pose))
+
+
+def decode_odometry(msg: Any) -> tuple[int, float, float, float]:
+    """``(t_ns, x, y, theta_deg)`` of an ``Odometry`` message's pose."""
+    return (stamp_ns(msg), *_planar(msg.pose.pose))
+
+
+def decode_grid(msg: Any) -> OccupancyGrid:
+    """The :class:`OccupancyGrid` of a ``nav_msgs/msg/OccupancyGrid`` message."""
+    info = msg.info
+    data = np.asarray(msg.data, dtype=np.int8)
+    if data.size != int(info.width) * int(info.height):
+        raise BackendProtocolError(
+            f"occupancy grid has {data.size} cells, header says {info.width} x {info.height}"
+        )
+    origin: Pose2 = _planar(info.origin)
+    return OccupancyGrid(
+        data=data.reshape(int(info.height), int(info.width)).copy(),
+        resolution=float(info.resolution),
+        origin=origin,
+    )
+
+
+def decode_string(msg: Any) -> str:
+    """The text of a ``std_msgs/msg/String``."""
+    return str(msg.data)
