@@ -1,0 +1,190 @@
+"""ROS 2 bags: MCAP and sqlite3 (.db3) bag directories, bare ``.mcap`` and ``.db3`` files.
+
+Read with rosbags' ``AnyReader`` (embedded message definitions, else the ROS 2 Jazzy
+typestore); a ``PoseStamped`` ground-truth topic stored in MCAP goes through the numpy fast
+path of :mod:`isoplan.backends.logs.mcap_poses`. Poses, odometry and maps are stamped with
+``header.stamp`` (capture time), unless every stamp of a topic is zero (a driver that does
+not fill it), then with the log time; trial markers and events (``std_msgs/String`` JSON)
+carry the log time.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from isoplan.backends import rosio
+from isoplan.backends.logs.clean import poses_from_quaternions
+from isoplan.backends.logs.mcap_poses import FastPathUnavailable, read_pose_topic
+from isoplan.backends.logs.model import Recording, Stamped, Track
+from isoplan.spec.errors import BackendProtocolError, BackendUnavailable
+
+POSE_TYPES = {
+    rosio.POSE_STAMPED: lambda m: m.pose,
+    "geometry_msgs/msg/PoseWithCovarianceStamped": lambda m: m.pose.pose,
+    rosio.ODOMETRY: lambda m: m.pose.pose,
+}
+"""Message types a trajectory topic may have, and where their pose is."""
+
+
+@dataclass(frozen=True)
+class BagTopics:
+    """Candidate topic names per field, first match wins (leading slash optional)."""
+
+    ground_truth: tuple[str, ...]
+    odom: tuple[str, ...] = ()
+    map: tuple[str, ...] = ()
+    markers: tuple[str, ...] = ("/isoplan/trial",)
+    events: tuple[str, ...] = ("/isoplan/events",)
+
+
+def is_bag(path: Path) -> bool:
+    """A bag directory (``metadata.yaml``) or a bare ``.mcap`` / ``.db3`` file."""
+    return (path / "metadata.yaml").is_file() or path.suffix in {".mcap", ".db3"}
+
+
+def read_bag(path: Path, topics: BagTopics) -> Recording:
+    """Read the selected topics of one bag into a :class:`Recording` (not yet cleaned)."""
+    from rosbags.highlevel import AnyReader
+
+    try:
+        reader = AnyReader([path], default_typestore=rosio.typestore())
+        reader.open()
+    except Exception as exc:  # rosbags raises its own errors, FileNotFoundError, yaml errors
+        raise BackendUnavailable(f"cannot open bag {path}: {exc}") from exc
+    try:
+        return _read(reader, path, topics)
+    finally:
+        reader.close()
+
+
+def _read(reader: Any, path: Path, topics: BagTopics) -> Recording:
+    present = {name: info.msgtype for name, info in reader.topics.items()}
+    chosen = {
+        field: _choose(present, getattr(topics, field))
+        for field in ("ground_truth", "odom", "map", "markers", "events")
+    }
+    gt_topic = chosen["ground_truth"]
+    if gt_topic is None:
+        listing = ", ".join(f"{n} ({t})" for n, t in sorted(present.items())) or "none"
+        raise BackendUnavailable(
+            f"{path}: no ground-truth topic {' or '.join(topics.ground_truth)}; "
+            f"topics in the bag: {listing}. Set topics.ground_truth in the lab profile."
+        )
+    rec = Recording(source=str(path), ground_truth=Track.empty())
+    rec.topics = {f: t for f, t in chosen.items() if t is not None}
+    rec.ground_truth = _track(reader, path, gt_topic, present[gt_topic], rec.notes)
+    if chosen["odom"]:
+        rec.odometry = _track(reader, path, chosen["odom"], present[chosen["odom"]], rec.notes)
+    if chosen["map"]:
+        _expect(present, chosen["map"], rosio.OCCUPANCY_GRID)
+        rec.maps = [
+            Stamped(_stamp(m, t), rosio.decode_grid(m)) for t, m in _messages(reader, chosen["map"])
+        ]
+    for field in ("markers", "events"):
+        if chosen[field]:
+            _expect(present, chosen[field], rosio.STRING)
+            setattr(
+                rec,
+                field,
+                [
+                    Stamped(t, _json(m, chosen[field], t))
+                    for t, m in _messages(reader, chosen[field])
+                ],
+            )
+    return rec
+
+
+def _choose(present: dict[str, str], candidates: tuple[str, ...]) -> str | None:
+    for name in candidates:
+        for form in (name, "/" + name.lstrip("/")):
+            if form in present:
+                return form
+    return None
+
+
+def _expect(present: dict[str, str], topic: str, msgtype: str) -> None:
+    if present[topic] != msgtype:
+        raise BackendProtocolError(f"topic {topic} has type {present[topic]}, expected {msgtype}")
+
+
+def _messages(reader: Any, topic: str) -> Iterator[tuple[int, Any]]:
+    conns = [c for c in reader.connections if c.topic == topic]
+    for conn, t_ns, raw in reader.messages(connections=conns):
+        try:
+            yield t_ns, reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:
+            raise BackendProtocolError(
+                f"{topic} at {t_ns} ns: cannot decode {conn.msgtype}: {exc}"
+            ) from exc
+
+
+def _stamp(msg: Any, log_ns: int) -> int:
+    stamp = rosio.stamp_ns(msg)
+    return stamp if stamp else log_ns
+
+
+def _json(msg: Any, topic: str, t_ns: int) -> dict[str, Any]:
+    try:
+        value = json.loads(rosio.decode_string(msg))
+    except json.JSONDecodeError as exc:
+        raise BackendProtocolError(f"{topic} at {t_ns} ns: not JSON: {exc}") from exc
+    if not isinstance(value, dict):
+        raise BackendProtocolError(f"{topic} at {t_ns} ns: expected a JSON object, got {value!r}")
+    return value
+
+
+def _mcap_files(path: Path) -> list[Path]:
+    if path.suffix == ".mcap":
+        return [path]
+    return sorted(path.glob("*.mcap")) if path.is_dir() else []
+
+
+def _track(reader: Any, path: Path, topic: str, msgtype: str, notes: list[str]) -> Track:
+    """A trajectory topic: fast MCAP path for PoseStamped, rosbags otherwise."""
+    if msgtype not in POSE_TYPES:
+        raise BackendProtocolError(
+            f"{path}: topic {topic} has type {msgtype}; a trajectory must be one of {', '.join(POSE_TYPES)}"
+        )
+    files = _mcap_files(path)
+    frame_id = next((m.header.frame_id for _, m in _messages(reader, topic)), "")
+    if msgtype == rosio.POSE_STAMPED and files:
+        try:
+            cols = read_pose_topic(files, topic)
+        except FastPathUnavailable as why:
+            notes.append(f"{topic}: read with rosbags ({why})")
+        else:
+            return _columns_track(cols.stamp_ns, cols.log_ns, cols.values, frame_id, topic, notes)
+    pose_of = POSE_TYPES[msgtype]
+    stamps, logs, rows = [], [], []
+    for t_ns, msg in _messages(reader, topic):
+        p = pose_of(msg)
+        o = p.orientation
+        stamps.append(rosio.stamp_ns(msg))
+        logs.append(t_ns)
+        rows.append((p.position.x, p.position.y, o.x, o.y, o.z, o.w))
+    values = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+    return _columns_track(
+        np.asarray(stamps, np.int64), np.asarray(logs, np.int64), values, frame_id, topic, notes
+    )
+
+
+def _columns_track(
+    stamp_ns: np.ndarray,
+    log_ns: np.ndarray,
+    v: np.ndarray,
+    frame_id: str,
+    topic: str,
+    notes: list[str],
+) -> Track:
+    t = stamp_ns
+    if t.size and not t.any():
+        notes.append(f"{topic}: header stamps are all zero; using the log time")
+        t = log_ns
+    return Track(
+        t, poses_from_quaternions(v[:, 0], v[:, 1], v[:, 2], v[:, 3], v[:, 4], v[:, 5]), frame_id
+    )

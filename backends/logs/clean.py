@@ -1,0 +1,51 @@
+"""Documented handling of real-world trajectory defects (docs/replay.md, "Real-world logs").
+
+- rows with a non-finite coordinate or an all-zero quaternion (tracking lost) are dropped;
+- out-of-order stamps are sorted (stable, so equal stamps keep file order);
+- duplicate stamps keep the first sample in file order and drop the rest;
+- non-normalised quaternions need no handling: the yaw formula is scale invariant.
+
+Every fix is counted in a note so the report shows what was done to the data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from isoplan.backends.logs.model import Track
+from isoplan.backends.rosio import yaw_from_quaternion
+
+
+def clean_track(track: Track, label: str) -> tuple[Track, list[str]]:
+    """Return ``track`` sorted by time without invalid rows or duplicate stamps, plus notes."""
+    notes: list[str] = []
+    t, poses = track.t_ns, track.poses
+    valid = np.isfinite(poses).all(axis=1)
+    if not valid.all():
+        notes.append(f"{label}: dropped {int((~valid).sum())} samples without a valid pose")
+        t, poses = t[valid], poses[valid]
+    if t.size > 1 and (np.diff(t) < 0).any():
+        notes.append(f"{label}: sorted {int((np.diff(t) < 0).sum())} out-of-order time stamps")
+        order = np.argsort(t, kind="stable")
+        t, poses = t[order], poses[order]
+    if t.size > 1:
+        dup = np.concatenate(([False], np.diff(t) == 0))
+        if dup.any():
+            differing = int(
+                (np.abs(poses[dup] - poses[np.flatnonzero(dup) - 1]) > 0).any(axis=1).sum()
+            )
+            notes.append(
+                f"{label}: dropped {int(dup.sum())} samples with a duplicate time stamp "
+                f"({differing} of them with a different pose; the first one is kept)"
+            )
+            t, poses = t[~dup], poses[~dup]
+    return Track(t, poses, track.frame_id), notes
+
+
+def poses_from_quaternions(
+    x: np.ndarray, y: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: np.ndarray, qw: np.ndarray
+) -> np.ndarray:
+    """(N, 3) x, y, theta_deg; NaN heading where the quaternion is all zero (dropped later)."""
+    theta = np.asarray(yaw_from_quaternion(qx, qy, qz, qw), dtype=np.float64)
+    zero = (qx == 0) & (qy == 0) & (qz == 0) & (qw == 0)
+    theta = np.where(zero, np.nan, theta)
+    return np.column_stack([x, y, theta]).astype(np.float64, copy=False)
