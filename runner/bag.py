@@ -1,0 +1,217 @@
+"""The run bag: every trial's observations as ROS 2 messages in MCAP (docs/architecture.md).
+
+Written by the runner beside the store at ``<store stem>-runs/<run_id>.mcap``; a resumed
+run appends a new segment ``<run_id>.<k>.mcap`` instead of rewriting. Time stamps are
+``run_start_ns + trial_offset_ns + round(t * 1e9)``, where ``trial_offset_ns`` places each
+trial after the previous one (and no earlier than its wall-clock start), so a bag's clock
+only moves forward. The database stays the source of truth: a process that dies leaves a
+bag cut after its last flushed trial, and a bag that cannot be written only warns.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from isoplan.runner.outcomes import TrialResult
+from isoplan.spec.trial import TrialRecord
+
+TOPICS: dict[str, str] = {
+    "/isoplan/trial": "std_msgs/msg/String",
+    "/isoplan/ground_truth": "geometry_msgs/msg/PoseStamped",
+    "/isoplan/odom": "nav_msgs/msg/Odometry",
+    "/isoplan/events": "std_msgs/msg/String",
+    "/isoplan/map": "nav_msgs/msg/OccupancyGrid",
+}
+FRAME = "facility"
+TRIAL_GAP_NS = 1_000_000_000
+"""Gap left between consecutive trials on the bag's clock."""
+
+
+def bag_dir(store_path: str | Path) -> Path:
+    """``<store stem>-runs`` beside the store."""
+    p = Path(store_path)
+    return p.with_name(p.stem + "-runs")
+
+
+def segment_path(store_path: str | Path, run_id: str) -> Path:
+    """The next unused bag file of the run: ``<run_id>.mcap``, then ``<run_id>.1.mcap``, ..."""
+    d = bag_dir(store_path)
+    first = d / f"{run_id}.mcap"
+    if not first.exists():
+        return first
+    k = 1
+    while (d / f"{run_id}.{k}.mcap").exists():
+        k += 1
+    return d / f"{run_id}.{k}.mcap"
+
+
+def segments(store_path: str | Path, run_id: str) -> list[Path]:
+    """The run's bag files in writing order."""
+    d = bag_dir(store_path)
+    found = [d / f"{run_id}.mcap"] if (d / f"{run_id}.mcap").exists() else []
+    k = 1
+    while (d / f"{run_id}.{k}.mcap").exists():
+        found.append(d / f"{run_id}.{k}.mcap")
+        k += 1
+    return found
+
+
+def _iso_to_ns(stamp: str) -> int:
+    return int(datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp() * 1e9)
+
+
+def _quaternion(theta_deg: float) -> tuple[float, float, float, float]:
+    half = math.radians(theta_deg) / 2.0
+    return 0.0, 0.0, math.sin(half), math.cos(half)
+
+
+class RunBag:
+    """Writes trial results of one run into one MCAP segment (opened on the first trial)."""
+
+    def __init__(self, path: str | Path, run_started: str) -> None:
+        self.path = Path(path)
+        self.run_start_ns = _iso_to_ns(run_started)
+        self._writer: Any = None
+        self._file: Any = None
+        self._channels: dict[str, int] = {}
+        self._next_offset_ns = 0
+        self.error: str | None = None
+
+    def _open(self) -> None:
+        from mcap.writer import CompressionType, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        self._ts = get_typestore(Stores.ROS2_JAZZY)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._file = open(self.path, "xb")  # never overwrite a segment
+        self._writer = Writer(self._file, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="isoplan")
+        schemas: dict[str, int] = {}
+        for topic, typename in TOPICS.items():
+            if typename not in schemas:
+                msgdef = self._ts.generate_msgdef(typename, ros_version=2)[0]
+                schemas[typename] = self._writer.register_schema(
+                    name=typename, encoding="ros2msg", data=msgdef.encode()
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=schemas[typename]
+            )
+
+    def write_trial(self, result: TrialResult) -> None:
+        """Append one trial (markers, ground truth, odometry, events, map); flush after it."""
+        if self.error is not None:
+            return
+        try:
+            if self._writer is None:
+                self._open()
+            self._write(result)
+            self._writer.flush()
+        except Exception as exc:  # the store holds the data; the bag is a convenience copy
+            self.error = f"run bag {self.path} not written: {type(exc).__name__}: {exc}"
+
+    def _write(self, result: TrialResult) -> None:
+        rec = result.record
+        duration = rec.duration if rec is not None and math.isfinite(rec.duration) else 0.0
+        if rec is not None and len(rec.ground_truth):
+            duration = max(duration, float(np.nanmax(rec.ground_truth[:, 0])))
+        wall = _iso_to_ns(result.started) - self.run_start_ns
+        offset = max(self._next_offset_ns, wall)
+        base = self.run_start_ns + offset
+        self._next_offset_ns = offset + int(round(duration * 1e9)) + TRIAL_GAP_NS
+        t = result.trial
+        marker = {
+            "trial_id": t.trial_id,
+            "clause": t.clause,
+            "configuration_key": t.configuration_key,
+            "repetition": t.repetition,
+            "outcome": result.outcome.value,
+        }
+        self._string("/isoplan/trial", base, json.dumps({"event": "start", **marker}))
+        if rec is not None:
+            self._record(rec, base)
+        self._string("/isoplan/trial", base + int(round(duration * 1e9)), json.dumps({"event": "end", **marker}))  # fmt: skip
+
+    def _record(self, rec: TrialRecord, base: int) -> None:
+        types = self._ts.types
+        for row in np.asarray(rec.ground_truth):
+            stamp = base + int(round(float(row[0]) * 1e9))
+            msg = types["geometry_msgs/msg/PoseStamped"](
+                header=self._header(stamp, FRAME), pose=self._pose(row[1], row[2], row[3])
+            )
+            self._put("/isoplan/ground_truth", stamp, msg)
+        if rec.odometry is not None:
+            zero36 = np.zeros(36, dtype=np.float64)
+            for row in np.asarray(rec.odometry):
+                stamp = base + int(round(float(row[0]) * 1e9))
+                msg = types["nav_msgs/msg/Odometry"](
+                    header=self._header(stamp, "odom"),
+                    child_frame_id="base_link",
+                    pose=types["geometry_msgs/msg/PoseWithCovariance"](
+                        pose=self._pose(row[1], row[2], row[3]), covariance=zero36
+                    ),
+                    twist=types["geometry_msgs/msg/TwistWithCovariance"](
+                        twist=types["geometry_msgs/msg/Twist"](
+                            linear=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                            angular=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
+                        ),
+                        covariance=zero36,
+                    ),
+                )
+                self._put("/isoplan/odom", stamp, msg)
+        for e in rec.events:
+            stamp = base + int(round(e.t * 1e9))
+            self._string("/isoplan/events", stamp, json.dumps({"t": e.t, "kind": e.kind, "detail": e.detail}))  # fmt: skip
+        if rec.occupancy_map is not None:
+            grid = rec.occupancy_map
+            data = np.asarray(grid.data, dtype=np.int8)
+            stamp = base + int(round(rec.duration * 1e9))
+            msg = types["nav_msgs/msg/OccupancyGrid"](
+                header=self._header(stamp, "map"),
+                info=types["nav_msgs/msg/MapMetaData"](
+                    map_load_time=self._time(stamp),
+                    resolution=float(grid.resolution),
+                    width=int(data.shape[1]),
+                    height=int(data.shape[0]),
+                    origin=self._pose(*grid.origin),
+                ),
+                data=data.reshape(-1),
+            )
+            self._put("/isoplan/map", stamp, msg)
+
+    def _time(self, ns: int) -> Any:
+        return self._ts.types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)  # fmt: skip
+
+    def _header(self, ns: int, frame: str) -> Any:
+        return self._ts.types["std_msgs/msg/Header"](stamp=self._time(ns), frame_id=frame)
+
+    def _pose(self, x: float, y: float, theta_deg: float) -> Any:
+        types = self._ts.types
+        qx, qy, qz, qw = _quaternion(float(theta_deg))
+        return types["geometry_msgs/msg/Pose"](
+            position=types["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        )
+
+    def _string(self, topic: str, ns: int, text: str) -> None:
+        self._put(topic, ns, self._ts.types["std_msgs/msg/String"](data=text))
+
+    def _put(self, topic: str, ns: int, msg: Any) -> None:
+        data = self._ts.serialize_cdr(msg, TOPICS[topic])
+        self._writer.add_message(self._channels[topic], log_time=ns, data=bytes(data), publish_time=ns)  # fmt: skip
+
+    def close(self) -> None:
+        """Finish the segment (writes the MCAP summary); safe to call twice."""
+        if self._writer is not None:
+            try:
+                self._writer.finish()
+            except Exception as exc:
+                self.error = self.error or f"run bag {self.path} not finished: {exc}"
+            self._writer = None
+        if self._file is not None:
+            self._file.close()
+            self._file = None

@@ -1,0 +1,451 @@
+"""The execution loop: set-up, execute, classify, retry, store (docs/design.md, Outcomes).
+
+For each trial: the set-up steps are confirmed (``prompts``), the backend executes it under
+a wall-clock deadline, and the attempt is classified as ``completed``, ``failed_by_robot``
+or ``infrastructure_error``; infrastructure errors are retried (plan ``retries``, default
+2). The recorded conditions are then checked against clause 4 (``invalid_conditions``) and
+the trial is stored in its own transaction. Ctrl-C once finishes the current trial and
+stops; a second Ctrl-C or SIGTERM abandons it (it stays pending, rerun on resume).
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from isoplan.backends.base import Backend, BackendOptions
+from isoplan.runner.outcomes import ELIGIBLE, Attempt, Confirmation, Outcome, TrialResult
+from isoplan.runner.prompts import Confirmer, SkipTrial, StopRun, auto_confirmer
+from isoplan.runner.store import Store, now
+from isoplan.spec.errors import (
+    BackendError,
+    BackendProtocolError,
+    BackendUnavailable,
+    IsoplanError,
+    RobotFailure,
+    TrialAborted,
+)
+from isoplan.spec.trial import Event, Trial, TrialRecord
+
+ROBOT_TERMINATIONS = frozenset({"time_limit", "aborted_by_robot"})
+"""Record terminations that mean the robot failed the trial (ISO 18646-2 clauses 5-10)."""
+
+TIME_LIMIT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class BackendFactory:
+    """Builds backend instances in this or a worker process (picklable)."""
+
+    target: str
+    """``module:Class`` of the backend."""
+    options: BackendOptions
+
+    def backend_class(self) -> type[Backend]:
+        from isoplan.backends.registry import load_backend
+
+        return load_backend(self.target)
+
+    def __call__(self) -> Backend:
+        return self.backend_class()(self.options)
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How the loop runs: retries per trial, fail-fast, job count, deadline slack."""
+
+    retries: int = 2
+    fail_fast: bool = False
+    jobs: int = 1
+    deadline_grace: float = 10.0
+    """Seconds added to ``Trial.time_limit`` to get the wall-clock deadline of one attempt."""
+
+
+@dataclass
+class RunSummary:
+    """What ``run_schedule`` did: final status, counts per outcome, computed metrics."""
+
+    run_id: str
+    status: str
+    counts: dict[str, int] = field(default_factory=dict)
+    metrics: list[Any] = field(default_factory=list)
+    message: str = ""
+
+
+def deadline_for(trial: Trial, settings: RunSettings) -> float:
+    """The wall-clock seconds one attempt of ``trial`` may take."""
+    return float(trial.time_limit) + settings.deadline_grace
+
+
+# -- the deadline guard ------------------------------------------------------------------------
+
+
+class DeadlineExceeded(BaseException):
+    """Raised inside ``Backend.execute`` when the wall-clock deadline passes.
+
+    A BaseException so that a backend's ``except Exception`` does not swallow it.
+    """
+
+
+@contextmanager
+def deadline_guard(seconds: float) -> Iterator[None]:
+    """Interrupt the block after ``seconds`` (SIGALRM; main thread only, else a no-op)."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGALRM"):
+        yield
+        return
+
+    def expire(signum: int, frame: object) -> None:
+        raise DeadlineExceeded()
+
+    previous = signal.signal(signal.SIGALRM, expire)
+    signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
+    try:
+        yield
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+
+
+# -- interruption ---------------------------------------------------------------------------
+
+
+class Abandon(BaseException):
+    """Raised by the stop controller to abandon the trial in progress (never stored)."""
+
+
+class StopController:
+    """SIGINT / SIGTERM handling of a run.
+
+    First Ctrl-C: stop after the current trial. Second Ctrl-C, or SIGTERM: abandon the
+    current trial at once. ``Abandon`` is raised only inside ``interruptible()`` blocks
+    (backend calls, prompts, waiting on workers), never while a trial is being stored.
+    """
+
+    def __init__(self, out: Callable[[str], None] | None = None) -> None:
+        self.stop_requested = False
+        self.abandon_requested = False
+        self.signal_name: str | None = None
+        self._out = out
+        self._interruptible = False
+        self._immediate = False
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> StopController:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    def __enter__(self) -> StopController:
+        return self.install()
+
+    def __exit__(self, *exc: object) -> None:
+        self.restore()
+
+    def _handle(self, signum: int, frame: object) -> None:
+        self.signal_name = signal.Signals(signum).name
+        if signum == signal.SIGINT and not self.stop_requested and not self._immediate:
+            self.stop_requested = True
+            if self._out:
+                self._out(
+                    "interrupt: stopping after the current trial (Ctrl-C again to abandon it)"
+                )
+            return
+        self.stop_requested = True
+        self.abandon_requested = True
+        if self._interruptible:
+            raise Abandon()
+
+    def request_stop(self) -> None:
+        self.stop_requested = True
+
+    @contextmanager
+    def interruptible(self, *, immediate: bool = False) -> Iterator[None]:
+        """A block that may be abandoned; ``immediate``: the first Ctrl-C abandons it too."""
+        if self.abandon_requested:
+            raise Abandon()
+        previous = self._interruptible, self._immediate
+        self._interruptible, self._immediate = True, immediate or self._immediate
+        try:
+            yield
+        finally:
+            self._interruptible, self._immediate = previous
+
+
+# -- one trial --------------------------------------------------------------------------------
+
+
+def failure_record(trial: Trial, reason: str) -> TrialRecord:
+    """The record of a trial the robot failed without observations (``RobotFailure``)."""
+    return TrialRecord(
+        trial_id=trial.trial_id,
+        ground_truth=np.empty((0, 4)),
+        attained=np.full((len(trial.command_poses), 3), np.nan),
+        termination="aborted_by_robot",
+        duration=0.0,
+        events=(Event(0.0, "aborted_by_robot", reason),),
+    )
+
+
+def classify(trial: Trial, record: TrialRecord) -> tuple[Outcome, str]:
+    """The outcome of an attempt that returned a record (ISO 18646-2 clauses 5-10).
+
+    Malformed records are infrastructure errors; a robot that timed out or aborted failed.
+    """
+    gt = np.asarray(record.ground_truth)
+    if record.trial_id != trial.trial_id:
+        return Outcome.INFRASTRUCTURE_ERROR, (
+            f"backend returned the record of trial {record.trial_id}, not {trial.trial_id}"
+        )
+    if gt.ndim != 2 or gt.shape[1] != 4:
+        return Outcome.INFRASTRUCTURE_ERROR, f"ground truth has shape {gt.shape}, not (N, 4)"
+    if np.asarray(record.attained).shape != (len(trial.command_poses), 3):
+        return Outcome.INFRASTRUCTURE_ERROR, (
+            f"attained poses have shape {np.asarray(record.attained).shape}, "
+            f"not ({len(trial.command_poses)}, 3)"
+        )
+    if record.termination in ROBOT_TERMINATIONS:
+        details = [e.detail for e in record.events if e.kind == "aborted_by_robot" and e.detail]
+        return Outcome.FAILED_BY_ROBOT, "; ".join([record.termination, *details])
+    if math.isfinite(record.duration) and record.duration > trial.time_limit + TIME_LIMIT_TOLERANCE:
+        return Outcome.FAILED_BY_ROBOT, (
+            f"took {record.duration:.1f} s, over the time limit of {trial.time_limit:.1f} s"
+        )
+    return Outcome.COMPLETED, ""
+
+
+def _attempt(backend: Backend, trial: Trial, deadline: float) -> tuple[Outcome, str, TrialRecord | None, bool]:  # fmt: skip
+    """One attempt: (outcome, reason, record, backend needs a restart)."""
+    t0 = time.monotonic()
+    try:
+        with deadline_guard(deadline):
+            record = backend.execute(trial, deadline=deadline)
+    except DeadlineExceeded:
+        return Outcome.INFRASTRUCTURE_ERROR, f"no answer within the {deadline:.1f} s wall-clock deadline", None, True  # fmt: skip
+    except RobotFailure as exc:
+        rec = getattr(exc, "record", None)
+        return Outcome.FAILED_BY_ROBOT, str(exc), rec if isinstance(rec, TrialRecord) else failure_record(trial, str(exc)), False  # fmt: skip
+    except TrialAborted as exc:
+        return Outcome.INFRASTRUCTURE_ERROR, str(exc) or "trial aborted", None, False
+    except BackendProtocolError as exc:
+        return Outcome.INFRASTRUCTURE_ERROR, f"protocol error: {exc}", None, False
+    except BackendError as exc:
+        return Outcome.INFRASTRUCTURE_ERROR, f"{type(exc).__name__}: {exc}", None, True
+    except Exception as exc:  # a backend bug must not end a campaign: recorded, retried
+        return Outcome.INFRASTRUCTURE_ERROR, f"backend raised {type(exc).__name__}: {exc}", None, True  # fmt: skip
+    elapsed = time.monotonic() - t0
+    if elapsed > deadline:
+        return Outcome.INFRASTRUCTURE_ERROR, f"backend returned after {elapsed:.1f} s, past its {deadline:.1f} s deadline", None, False  # fmt: skip
+    if not isinstance(record, TrialRecord):
+        return Outcome.INFRASTRUCTURE_ERROR, f"backend returned {type(record).__name__}, not a TrialRecord", None, False  # fmt: skip
+    outcome, reason = classify(trial, record)
+    return outcome, reason, (record if outcome is not Outcome.INFRASTRUCTURE_ERROR else None), False
+
+
+def execute_trial(
+    backend: Backend,
+    trial: Trial,
+    settings: RunSettings,
+    confirm: Confirmer,
+    restart: Callable[[], Backend] | None = None,
+) -> tuple[TrialResult, Backend]:
+    """Run one trial with its set-up steps and retries; return its result and the backend.
+
+    ``restart`` replaces a backend that overran its deadline or failed unexpectedly
+    (closed first); the new instance is returned. A skip by the operator yields ``skipped``.
+    """
+    started = now()
+    attempts: list[Attempt] = []
+    confirmations: list[Confirmation] = []
+    record: TrialRecord | None = None
+    outcome, reason = Outcome.INFRASTRUCTURE_ERROR, ""
+    deadline = deadline_for(trial, settings)
+    for number in range(1, settings.retries + 2):
+        a_start = now()
+        try:
+            confirmations += confirm(trial, number)
+        except SkipTrial as exc:
+            outcome, reason = Outcome.SKIPPED, str(exc)
+            attempts.append(Attempt(number, outcome, reason, a_start, now()))
+            break
+        outcome, reason, record, broken = _attempt(backend, trial, deadline)
+        attempts.append(Attempt(number, outcome, reason, a_start, now()))
+        if broken and restart is not None:
+            backend.close()
+            backend = restart()
+        if outcome is not Outcome.INFRASTRUCTURE_ERROR:
+            break
+    if outcome is Outcome.INFRASTRUCTURE_ERROR and len(attempts) > 1:
+        reason = f"{reason} (after {len(attempts)} attempts)"
+    result = TrialResult(trial, outcome, reason, started, now(), record, attempts, confirmations)
+    return result, backend
+
+
+# -- the run ----------------------------------------------------------------------------------
+
+ConditionsCheck = Callable[[Trial, TrialRecord], Sequence[Any]]
+"""Clause-4 check of a record's conditions: returns Findings (rule, clause, level, message)."""
+
+
+def apply_conditions(result: TrialResult, check: ConditionsCheck | None) -> TrialResult:
+    """Turn an eligible result into ``invalid_conditions`` when clause 4 is violated."""
+    if check is None or result.record is None or result.outcome not in ELIGIBLE:
+        return result
+    findings = list(check(result.trial, result.record))
+    result.findings = [
+        {"rule": getattr(f, "rule", None), "clause": getattr(f, "clause", None),
+         "level": getattr(f, "level", "error"), "message": getattr(f, "message", str(f))}
+        for f in findings
+    ]  # fmt: skip
+    errors = [f["message"] for f in result.findings if f["level"] == "error"]
+    if errors:
+        result.outcome = Outcome.INVALID_CONDITIONS
+        result.reason = "; ".join(errors)
+    return result
+
+
+class Observer:
+    """Receives the run's progress (the progress display implements it)."""
+
+    def start(self, total: int, counts: dict[str, int]) -> None: ...
+    def trial_started(self, trial: Trial) -> None: ...
+    def trial_finished(self, result: TrialResult) -> None: ...
+    def note(self, text: str) -> None: ...
+    def stop(self) -> None: ...
+
+
+def run_schedule(
+    store: Store,
+    run_id: str,
+    factory: BackendFactory,
+    settings: RunSettings,
+    *,
+    confirm: Confirmer | None = None,
+    check: ConditionsCheck | None = None,
+    evaluator: Callable[[Sequence[tuple[Trial, TrialRecord]]], list[Any]] | None = None,
+    observer: Observer | None = None,
+    controller: StopController | None = None,
+    bag: Any | None = None,
+) -> RunSummary:
+    """Execute the run's pending trials, store each as it ends, then compute the results.
+
+    The schedule is read from the store (``create_run`` put it there), so a fresh run and a
+    resumed one take the same path; committed trials are skipped. Returns the summary;
+    the run's status is ``completed``, ``interrupted`` (signal or operator) or ``stopped``
+    (fail-fast).
+    """
+    observer = observer or Observer()
+    controller = controller or StopController()
+    confirm = confirm or auto_confirmer("auto")
+    rows = store.trials(run_id)
+    pending = [r.trial() for r in rows if r.outcome in (None, Outcome.SKIPPED.value)]
+    observer.start(len(rows), store.counts(run_id))
+    status, message = "completed", ""
+    try:
+        results = (
+            _parallel(pending, factory, settings, controller, observer)
+            if settings.jobs > 1
+            else _serial(pending, factory, settings, confirm, controller, observer)
+        )
+        for result in results:
+            result = apply_conditions(result, check)
+            store.store_trial(run_id, result)
+            if bag is not None:
+                bag.write_trial(result)
+            observer.trial_finished(result)
+            if settings.fail_fast and result.outcome is not Outcome.COMPLETED:
+                status = "stopped"
+                message = f"fail-fast: trial {result.trial.trial_id} ended {result.outcome.value}"
+                controller.request_stop()
+        if controller.stop_requested and status == "completed":
+            status = "interrupted"
+            message = f"interrupted by {controller.signal_name or 'request'}"
+    except Abandon:
+        status = "interrupted"
+        message = f"interrupted by {controller.signal_name or 'signal'}; the trial in progress was abandoned"
+    except StopRun as exc:
+        status, message = "interrupted", str(exc)
+    finally:
+        observer.stop()
+    counts = store.counts(run_id)
+    summary = RunSummary(run_id, status, counts, [], message)
+    if status == "completed" and counts.get("pending", 0) == 0 and counts.get("skipped", 0) == 0:
+        summary.metrics = compute_results(store, run_id, evaluator)
+    elif status == "completed":
+        status = summary.status = "incomplete"
+    store.finish_run(run_id, summary.status)
+    return summary
+
+
+def compute_results(
+    store: Store,
+    run_id: str,
+    evaluator: Callable[[Sequence[tuple[Trial, TrialRecord]]], list[Any]] | None = None,
+) -> list[Any]:
+    """Compute the clause results from the stored eligible records and store them."""
+    if evaluator is None:
+        from isoplan.spec.evaluate import evaluate as evaluator
+    metrics = list(evaluator(store.eligible(run_id)))
+    store.store_metrics(run_id, metrics)
+    return metrics
+
+
+def _serial(
+    pending: Sequence[Trial],
+    factory: BackendFactory,
+    settings: RunSettings,
+    confirm: Confirmer,
+    controller: StopController,
+    observer: Observer,
+) -> Iterator[TrialResult]:
+    backend = factory()
+    try:
+        _open(backend)
+        for trial in pending:
+            if controller.stop_requested:
+                return
+            observer.trial_started(trial)
+            with controller.interruptible():
+                result, backend = execute_trial(
+                    backend, trial, settings, confirm, restart=lambda: _open(factory())
+                )
+            yield result
+    finally:
+        backend.close()
+
+
+def _open(backend: Backend) -> Backend:
+    try:
+        backend.open()
+    except IsoplanError:
+        raise
+    except Exception as exc:
+        raise BackendUnavailable(
+            f"cannot open backend {getattr(backend, 'name', '?')}: {type(exc).__name__}: {exc}"
+        ) from exc
+    return backend
+
+
+def _parallel(
+    pending: Sequence[Trial],
+    factory: BackendFactory,
+    settings: RunSettings,
+    controller: StopController,
+    observer: Observer,
+) -> Iterator[TrialResult]:
+    from isoplan.runner.pool import WorkerPool
+
+    with WorkerPool(factory, settings) as pool:
+        yield from pool.run(pending, controller, observer)

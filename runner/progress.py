@@ -1,0 +1,161 @@
+"""Where a run stands: a live bar on a terminal, one plain line per trial otherwise.
+
+Shows trials done / total, the current clause and configuration, the ETA and the count
+per outcome. Implements ``isoplan.runner.execute.Observer``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import TextIO
+
+from isoplan.runner.execute import Observer
+from isoplan.runner.outcomes import Outcome, TrialResult
+from isoplan.spec.trial import Trial
+
+_SHORT = {
+    Outcome.COMPLETED: "ok",
+    Outcome.FAILED_BY_ROBOT: "robot",
+    Outcome.INFRASTRUCTURE_ERROR: "infra",
+    Outcome.INVALID_CONDITIONS: "cond",
+    Outcome.SKIPPED: "skip",
+}
+
+
+def _counts_text(counts: Counter[str]) -> str:
+    return " ".join(f"{_SHORT[o]}={counts[o.value]}" for o in Outcome if counts[o.value])
+
+
+class PlainProgress(Observer):
+    """One line per finished trial: ``[  12/200] pose straight/none #3: completed``."""
+
+    def __init__(self, out: TextIO) -> None:
+        self.out = out
+        self.counts: Counter[str] = Counter()
+        self.total = 0
+        self.done = 0
+        self._t0 = time.monotonic()
+        self._done_here = 0
+
+    def start(self, total: int, counts: dict[str, int]) -> None:
+        self.total = total
+        self.counts.update({k: v for k, v in counts.items() if k != "pending"})
+        self.done = sum(v for k, v in counts.items() if k not in ("pending", "skipped"))
+        if self.done:
+            self.note(f"resuming: {self.done} of {total} trials already stored")
+
+    def trial_finished(self, result: TrialResult) -> None:
+        self.counts[result.outcome.value] += 1
+        self.done += result.outcome is not Outcome.SKIPPED
+        self._done_here += 1
+        t = result.trial
+        why = f" ({result.reason})" if result.reason else ""
+        width = len(str(self.total))
+        self.out.write(
+            f"[{self.done:>{width}}/{self.total}] {t.clause} {t.configuration_key} "
+            f"#{t.repetition}: {result.outcome.value}{why}  eta {self.eta()}\n"
+        )
+        self.out.flush()
+
+    def eta(self) -> str:
+        if not self._done_here:
+            return "?"
+        rate = (time.monotonic() - self._t0) / self._done_here
+        return _duration(rate * max(0, self.total - self.done))
+
+    def note(self, text: str) -> None:
+        self.out.write(text + "\n")
+        self.out.flush()
+
+    @contextmanager
+    def paused(self) -> Iterator[None]:
+        yield
+
+
+class LiveProgress(PlainProgress):
+    """A rich live bar with the current trial, ETA and outcome counts (terminals only)."""
+
+    def __init__(self, out: TextIO) -> None:
+        super().__init__(out)
+        from rich.console import Console
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+            TimeRemainingColumn,
+        )
+
+        self.console = Console(file=out)
+        self._bar = Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            TextColumn("eta"),
+            TimeRemainingColumn(),
+            TextColumn("{task.fields[counts]}"),
+            console=self.console,
+            transient=False,
+        )
+        self._task = self._bar.add_task("starting", total=1, counts="")
+
+    def start(self, total: int, counts: dict[str, int]) -> None:
+        super().start(total, counts)
+        self._bar.update(
+            self._task, total=total, completed=self.done, counts=_counts_text(self.counts)
+        )
+        self._bar.start()
+
+    def trial_started(self, trial: Trial) -> None:
+        self._bar.update(
+            self._task, description=f"{trial.clause} {trial.configuration_key} #{trial.repetition}"
+        )
+
+    def trial_finished(self, result: TrialResult) -> None:
+        self.counts[result.outcome.value] += 1
+        self.done += result.outcome is not Outcome.SKIPPED
+        self._done_here += 1
+        if result.outcome is not Outcome.COMPLETED:
+            t = result.trial
+            self.console.print(
+                f"{t.trial_id} {t.clause} {t.configuration_key} #{t.repetition}: "
+                f"{result.outcome.value} {result.reason}",
+                markup=False,
+                highlight=False,
+            )
+        self._bar.update(self._task, completed=self.done, counts=_counts_text(self.counts))
+
+    def note(self, text: str) -> None:
+        self.console.print(text, markup=False, highlight=False)
+
+    @contextmanager
+    def paused(self) -> Iterator[None]:
+        self._bar.stop()
+        try:
+            yield
+        finally:
+            self._bar.start()
+
+    def stop(self) -> None:
+        self._bar.stop()
+
+
+def make_progress(out: TextIO | None = None, *, live: bool | None = None) -> PlainProgress:
+    """A live bar when ``out`` is a terminal (or ``live``), plain lines otherwise."""
+    out = out or sys.stdout
+    if live is None:
+        live = out.isatty()
+    return LiveProgress(out) if live else PlainProgress(out)
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"

@@ -1,0 +1,172 @@
+"""A scripted fake backend for the runner tests (never shipped; lives in tests/ only).
+
+Select it as ``--backend tests.fakes:FakeBackend`` or construct it in a test. Its
+behaviour per trial comes from ``settings["script"]`` (a dict or a JSON string), falling
+back to the ``ISOPLAN_FAKE_SCRIPT`` environment variable: keys are trial ids, ``order:<n>``
+(the trial's ``order``) or ``*`` (every trial); values are lists of actions, one per
+attempt (after the list runs out, ``ok``):
+
+- ``ok``: a record whose trajectory and attained poses are a pure function of the seed;
+- ``robot``: raises ``RobotFailure``; ``stuck``: a record ending with ``time_limit``;
+- ``abort``: raises ``TrialAborted``; ``protocol``: raises ``BackendProtocolError``;
+- ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4);
+- ``crash``: the process exits at once (a worker dying).
+
+``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections import defaultdict
+from typing import Any, ClassVar
+
+import numpy as np
+from isoplan.backends.base import Backend, BackendOptions, Capability
+from isoplan.spec.errors import BackendProtocolError, RobotFailure, TrialAborted
+from isoplan.spec.trial import Event, Trial, TrialRecord
+
+ALL = frozenset(Capability)
+
+
+def make_trial(order: int, *, clause: str = "pose", configuration_key: str = "straight/none", repetition: int | None = None, seed: int | None = None, setup_steps: tuple[str, ...] = (), time_limit: float = 60.0) -> Trial:  # fmt: skip
+    """A small hand-built pose trial (what the compiler would emit), for runner tests."""
+    rep = order if repetition is None else repetition
+    return Trial(
+        trial_id=f"{clause[:2]}-{configuration_key.replace('/', '-')}-{rep:03d}",
+        clause=clause,  # type: ignore[arg-type]
+        configuration_key=configuration_key,
+        configuration={"path": configuration_key.split("/")[0]},
+        repetition=rep,
+        seed=1000 + order if seed is None else seed,
+        order=order,
+        length_unit=1.0,
+        load="none",
+        load_kg=0.0,
+        speed=1.0,
+        footprint=(0.78, 0.62),
+        start=(0.0, 0.0, 0.0),
+        command_poses=((5.0, 0.0, 0.0),),
+        stops=(True,),
+        measured=(True,),
+        pass_through_radius=0.0,
+        goal_tolerance=0.1,
+        time_limit=time_limit,
+        evaluation={"robot_height": 1.1},
+        setup_steps=setup_steps,
+    )
+
+
+def make_schedule(n: int, *, configurations: tuple[str, ...] = ("straight/none", "straight/rated")) -> list[Trial]:  # fmt: skip
+    """``n`` trials spread over ``configurations``, repetitions numbered per configuration."""
+    per = -(-n // len(configurations))
+    trials = []
+    for i in range(n):
+        key = configurations[i // per]
+        trials.append(make_trial(i, configuration_key=key, repetition=i % per))
+    return trials
+
+
+def fake_record(trial: Trial) -> TrialRecord:
+    """A deterministic observation of ``trial``: a noisy straight run to the last goal."""
+    rng = np.random.default_rng(trial.seed)
+    goal = np.array(trial.command_poses[-1])
+    t = np.linspace(0.0, 5.0, 51)
+    xy = np.outer(t / t[-1], goal[:2] - np.array(trial.start[:2])) + np.array(trial.start[:2])
+    xy += rng.normal(0.0, 0.002, xy.shape)
+    theta = np.full(len(t), goal[2]) + rng.normal(0.0, 0.1, len(t))
+    ground_truth = np.column_stack([t, xy, theta])
+    attained = np.array(
+        [np.array(p) + rng.normal(0.0, [0.01, 0.01, 0.5]) for p in trial.command_poses]
+    )
+    return TrialRecord(
+        trial_id=trial.trial_id,
+        ground_truth=ground_truth,
+        attained=attained,
+        termination="goal_reached",
+        duration=float(t[-1]),
+        odometry=ground_truth + rng.normal(0.0, 0.01, ground_truth.shape) * [0, 1, 1, 1],
+        events=(Event(float(t[-1]), "goal_reached", str(len(trial.command_poses) - 1)),),
+        conditions={"temperature_degC": 22.0, "humidity_pct": 40.0, "illuminance_lx": 450.0},
+    )
+
+
+class FakeBackend(Backend):
+    """A simulator-like fake: no operator, parallel, every capability."""
+
+    name: ClassVar[str] = "fake"
+    version: ClassVar[str] = "1.0"
+    capabilities: ClassVar[frozenset[Capability]] = ALL
+    parallel: ClassVar[bool] = True
+    operator: ClassVar[bool] = False
+
+    def __init__(self, options: BackendOptions) -> None:
+        super().__init__(options)
+        settings = dict(options.settings)
+        script: Any = settings.get("script", os.environ.get("ISOPLAN_FAKE_SCRIPT", "{}"))
+        self.script: dict[str, list[str]] = (
+            json.loads(script) if isinstance(script, str) else dict(script)
+        )
+        self.sleep = float(settings.get("sleep", os.environ.get("ISOPLAN_FAKE_SLEEP", 0.0)))
+        self.calls: defaultdict[str, int] = defaultdict(int)
+        self.opened = 0
+        self.closed = 0
+
+    def open(self) -> None:
+        self.opened += 1
+
+    def close(self) -> None:
+        self.closed += 1
+
+    def _action(self, trial: Trial) -> str:
+        attempt = self.calls[trial.trial_id]
+        self.calls[trial.trial_id] += 1
+        for key in (trial.trial_id, f"order:{trial.order}", "*"):
+            if key in self.script:
+                actions = self.script[key]
+                return actions[attempt] if attempt < len(actions) else "ok"
+        return "ok"
+
+    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+        action = self._action(trial)
+        if self.sleep:
+            time.sleep(self.sleep)
+        if action == "abort":
+            raise TrialAborted("measurement gap of 0.8 s")
+        if action == "protocol":
+            raise BackendProtocolError("undecodable pose message")
+        if action == "robot":
+            raise RobotFailure("robot reported: localisation lost")
+        if action == "hang":
+            time.sleep(deadline + 5.0)
+        if action == "crash":
+            os._exit(3)
+        record = fake_record(trial)
+        if action == "stuck":
+            record.termination = "time_limit"
+        if action == "hot":
+            record.conditions["temperature_degC"] = 45.0
+        return record
+
+
+class FakeOperatorBackend(FakeBackend):
+    """A real-robot-like fake: set-up steps are prompted, one process only."""
+
+    name: ClassVar[str] = "fake-robot"
+    parallel: ClassVar[bool] = False
+    operator: ClassVar[bool] = True
+
+
+class PoseOnlyBackend(FakeBackend):
+    """A fake that can only run clause 5 (for the capability check)."""
+
+    name: ClassVar[str] = "pose-only"
+    capabilities: ClassVar[frozenset[Capability]] = frozenset(
+        {Capability.POSE, Capability.GROUND_TRUTH}
+    )
+
+
+class NotABackend:
+    """Has the right name but is not a Backend subclass (for the registry's type check)."""
