@@ -41,6 +41,12 @@ class Timeouts(_Strict):
         5.0, gt=0, description="s without odometry from the robot -> infrastructure error."
     )
     goal: float = Field(120.0, gt=0, description="s allowed to reach one goal.")
+    stall: float = Field(
+        3.0, gt=0, description="s at standstill away from the goal -> the trial ends as stopped."
+    )
+    reconnect: float = Field(
+        30.0, gt=0, description="s to wait for a silent robot before pausing for the operator."
+    )
 
 
 class StaticTransform(_Strict):
@@ -60,6 +66,9 @@ class LabProfile(_Strict):
     )
     namespace: str = Field("", description="Bridge namespace or ROS namespace prefix.")
     domain_id: int = Field(0, ge=0, le=232, description="ROS domain id (rmw_zenoh keys).")
+    ros_distro: str = Field(
+        "jazzy", description="ROS 2 distribution (rmw_zenoh type hashes; humble has none)."
+    )
     frame_id: str = Field("map", description="frame_id of the goals sent to the robot.")
     topics: Topics = Field(default_factory=Topics, description="Topic names.")
     timeouts: Timeouts = Field(default_factory=Timeouts, description="Fault limits.")
@@ -82,3 +91,37 @@ class LabProfile(_Strict):
     pass_through_radius: float | None = Field(
         None, gt=0, description="m: next goal of a continuous path when this close (default: plan)."
     )
+
+
+def load_lab_profile(path: str) -> LabProfile:
+    """Read a lab-profile YAML file (``--profile FILE``); raises ``PlanError`` with the issues.
+
+    The file holds the keys of :class:`LabProfile` at its top level, or under ``zenoh:``.
+    """
+    from pathlib import Path
+
+    import yaml
+    from isoplan.spec.errors import Issue, PlanError
+    from pydantic import ValidationError
+
+    try:
+        data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise PlanError(Issue(f"cannot read lab profile: {exc.strerror}", file=str(path))) from exc
+    except yaml.YAMLError as exc:
+        raise PlanError(Issue(f"lab profile is not valid YAML: {exc}", file=str(path))) from exc
+    if data is None:
+        data = {}
+    if isinstance(data, dict) and set(data) == {"zenoh"}:
+        data = data["zenoh"]
+    if not isinstance(data, dict):
+        raise PlanError(Issue("a lab profile is a mapping of keys", file=str(path)))
+    try:
+        return LabProfile.model_validate(data)
+    except ValidationError as exc:
+        raise PlanError(
+            [
+                Issue(err["msg"], file=str(path), field=".".join(str(p) for p in err["loc"]))
+                for err in exc.errors()
+            ]
+        ) from exc

@@ -1,0 +1,496 @@
+"""The ``zenoh`` backend: runs ISO 18646-2 trials on a real ROS 2 robot reached over Zenoh.
+
+Per trial (docs/zenoh.md):
+
+1. The trial's JSON is offered as a query on the emulated operator channel
+   (``isoplan/trial``); ``isoplan sim-robot`` sets up its world and answers, a real robot
+   has no such queryable and the query ends at once.
+2. The link is checked: ground truth (and odometry, when the lab has it) must be flowing.
+   A silent robot is waited for ``timeouts.reconnect`` s (Zenoh reconnects by itself),
+   then the run pauses for the operator; still silent -> ``TrialAborted``.
+3. Start check (clauses 5-10, "place the robot at P0"): the ground truth must show the robot
+   within ``start_tolerance`` of P0; otherwise it is driven back with a goal
+   (``return: drive``) or the operator is asked to place it (``return: operator``).
+4. One ``geometry_msgs/PoseStamped`` goal per command pose, in the map frame: the next goal
+   is sent once the robot has been at standstill within ``goal_tolerance`` for
+   ``standstill_time + averaging_time`` (stop goals, clause 5), or once it enters
+   ``pass_through_radius`` (continuous paths, clause 8).
+5. The trial ends when the last goal is reached (``goal_reached``), the robot stands still
+   away from the goal for ``timeouts.stall`` s (``stopped``, e.g. in front of an obstacle,
+   clause 6), or the time limit passes (``time_limit``).
+
+Faults: ground truth silent longer than ``timeouts.ground_truth_gap`` or odometry silent
+longer than ``timeouts.robot_silence`` (wall clock) -> ``TrialAborted`` with the reason and
+the partial record attached as ``exc.record``; an undecodable payload ->
+``BackendProtocolError`` naming topic and key. The trial clock is the ground truth's capture
+stamp, so a simulated robot running faster than real time is measured in its own time.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+from isoplan.backends import rosio
+from isoplan.backends.base import Backend, BackendOptions, Capability
+from isoplan.spec.errors import TrialAborted
+from isoplan.spec.lab_profile import LabProfile, load_lab_profile
+from isoplan.spec.trial import Event, OccupancyGrid, Pose2, Trial, TrialRecord
+
+from .frames import Planar
+from .keys import TRIAL_CHANNEL, Attacher, KeyScheme
+from .link import LinkSettings, open_session
+from .operator import Operator
+from .sensors import SENSORS
+from .streams import LatestStream, PoseStream
+
+POLL = 0.01
+"""s between two checks of the trial loop (wall clock)."""
+ARRIVAL_MARGIN = 0.1
+"""s of trial clock recorded beyond standstill + averaging time, so the average is complete."""
+
+
+def resolve_profile(options: BackendOptions) -> LabProfile:
+    """The lab profile: ``settings['profile']`` (a YAML path or a LabProfile), else the plan's
+    ``zenoh:`` section, else the defaults (spec/lab_profile.py)."""
+    given = options.settings.get("profile")
+    if isinstance(given, LabProfile):
+        return given
+    if given:
+        return load_lab_profile(str(given))
+    section = getattr(options.plan, "zenoh", None) if options.plan is not None else None
+    if isinstance(section, LabProfile):
+        return section
+    if isinstance(section, Mapping):
+        return LabProfile.model_validate(section)
+    return LabProfile()
+
+
+class ZenohBackend(Backend):
+    """A ROS 2 robot behind zenoh-bridge-ros2dds or rmw_zenoh, measured by motion capture."""
+
+    name: ClassVar[str] = "zenoh"
+    version: ClassVar[str] = "1.0"
+    capabilities: ClassVar[frozenset[Capability]] = frozenset(
+        {
+            Capability.POSE,
+            Capability.OBSTACLE_DETECTION,
+            Capability.OBSTACLE_AVOIDANCE,
+            Capability.PATH_DEVIATION,
+            Capability.NARROW_PASSAGE,
+            Capability.MAPPING,
+            Capability.GROUND_TRUTH,
+            Capability.ODOMETRY,
+            Capability.MAP,
+            Capability.CONDITIONS,
+        }
+    )
+    parallel: ClassVar[bool] = False
+    operator: ClassVar[bool] = True
+
+    def __init__(self, options: BackendOptions) -> None:
+        super().__init__(options)
+        self.profile = resolve_profile(options)
+        self.link = LinkSettings.from_settings(options.settings)
+        self.keys = KeyScheme.from_profile(self.profile)
+        self.X_MF = Planar.of(self.profile.map_from_facility)
+        self.X_FG = Planar.of(self.profile.ground_truth_from_facility).inverse()
+        self._operator = Operator(options.settings)
+        self._session: Any = None
+        self._entities: list[Any] = []
+        self._goal_pub: Any = None
+        self._goal_attacher = Attacher()
+        self.ground_truth: PoseStream | None = None
+        self.odom: PoseStream | None = None
+        self.map: LatestStream | None = None
+        self.sensors: dict[str, LatestStream] = {}
+
+    # --- lifecycle --------------------------------------------------------------------
+
+    def open(self) -> None:
+        """Open the session and declare the goal publisher and the subscribers."""
+        if self._session is not None:
+            return
+        self._session = open_session(self.link)
+        topics = self.profile.topics
+        attached = self.keys.attached
+        self.ground_truth = self._subscribe(
+            PoseStream(topics.ground_truth, "", rosio.POSE_STAMPED, attached)
+        )
+        if topics.odom:
+            self.odom = self._subscribe(PoseStream(topics.odom, "", rosio.ODOMETRY, attached))
+        if topics.map:
+            self.map = self._subscribe(
+                LatestStream(topics.map, "", rosio.OCCUPANCY_GRID, attached, rosio.decode_grid)
+            )
+        for sensor in SENSORS:
+            topic = getattr(topics, sensor.profile_key)
+            if topic:
+                self.sensors[sensor.condition] = self._subscribe(
+                    LatestStream(topic, "", sensor.msgtype, attached, sensor.read)
+                )
+        self._goal_pub = self._session.declare_publisher(
+            self.keys.publish_key(topics.goal, rosio.POSE_STAMPED)
+        )
+
+    def _subscribe(self, stream: Any) -> Any:
+        stream.key = self.keys.subscribe_key(stream.topic, stream.msgtype)
+        self._entities.append(self._session.declare_subscriber(stream.key, stream))
+        return stream
+
+    def close(self) -> None:
+        """Undeclare everything and close the session (idempotent)."""
+        for entity in self._entities:
+            with contextlib.suppress(Exception):  # already gone with the session
+                entity.undeclare()
+        self._entities.clear()
+        if self._goal_pub is not None:
+            with contextlib.suppress(Exception):
+                self._goal_pub.undeclare()
+            self._goal_pub = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    # --- wire -------------------------------------------------------------------------
+
+    def _send_goal(self, pose_F: Pose2) -> None:
+        """Publish one goal (given in F) in the robot's map frame (``map_from_facility``)."""
+        x, y, th = self.X_MF.apply(pose_F)
+        raw = rosio.serialize(rosio.pose_stamped(0, x, y, th, self.profile.frame_id))
+        attachment = self._goal_attacher.next(time.time_ns()) if self.keys.attached else None
+        self._goal_pub.put(raw, attachment=attachment)
+
+    def _offer_trial(self, trial: Trial) -> str | None:
+        """Query the emulated operator channel; return who set the world up, if anyone."""
+        import json
+
+        key = self.keys.isoplan_key(TRIAL_CHANNEL)
+        payload = json.dumps(trial.to_json()).encode()
+        for reply in self._session.get(key, payload=payload, timeout=5.0):
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes().decode(errors="replace")
+            raise TrialAborted(
+                f"{key}: the simulated robot refused trial {trial.trial_id}: "
+                f"{reply.err.payload.to_bytes().decode(errors='replace')}"
+            )
+        return None
+
+    def _check_protocol(self) -> None:
+        streams = [self.ground_truth, self.odom, self.map, *self.sensors.values()]
+        for stream in streams:
+            if stream is not None and stream.error is not None:
+                error, stream.error = stream.error, None
+                raise error
+
+    def _pose_F(self) -> tuple[float, float, float, float] | None:
+        """Newest ground truth ``(stamp_s, x, y, theta)`` in F."""
+        latest = self.ground_truth.latest()
+        if latest is None:
+            return None
+        stamp, *pose = latest
+        x, y, th = self.X_FG.apply(tuple(pose))
+        return stamp / 1e9, x, y, th
+
+    # --- trial ------------------------------------------------------------------------
+
+    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+        """Run one trial (ISO 18646-2 clauses 5-10, procedure) and return the observations."""
+        if self._session is None:
+            self.open()
+        run = _TrialRun(self, trial, time.monotonic() + deadline)
+        return run.execute()
+
+
+class _TrialRun:
+    """The state of one trial's execution (one instance per ``execute`` call)."""
+
+    def __init__(self, backend: ZenohBackend, trial: Trial, wall_deadline: float) -> None:
+        self.b = backend
+        self.trial = trial
+        self.wall_deadline = wall_deadline
+        self.profile = backend.profile
+        ev = trial.evaluation
+        from isoplan.spec.standstill import DEFAULT_STANDSTILL_RATIO
+
+        self.still_speed = float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed))
+        self.hold = float(ev.get("standstill_time", 1.0))
+        self.average = float(ev.get("averaging_time", 0.5))
+        self.radius = self.profile.pass_through_radius or trial.pass_through_radius
+        self.events: list[Event] = []
+        self.pre_events: list[str] = []
+        self.t0_ns: int | None = None
+        self.world: str | None = None
+        self.map_before: Any = None
+        self.still_since: float | None = None
+
+    # checks --------------------------------------------------------------------------
+
+    def _now(self) -> float:
+        """Trial clock (s): newest ground-truth stamp minus the stamp at trial start."""
+        latest = self.b.ground_truth.latest()
+        if latest is None or self.t0_ns is None:
+            return 0.0
+        return (latest[0] - self.t0_ns) / 1e9
+
+    def _check(self, during_trial: bool = True) -> None:
+        """Raise on a protocol error, a measurement gap, a silent robot or the deadline."""
+        self.b._check_protocol()
+        timeouts = self.profile.timeouts
+        if time.monotonic() > self.wall_deadline:
+            self._abort("the runner's deadline for this trial passed")
+        if not during_trial:
+            return
+        gap = self.b.ground_truth.silent_for()
+        if gap > timeouts.ground_truth_gap:
+            self._abort(
+                f"ground truth ({self.b.ground_truth.topic}) silent for {gap:.2f} s "
+                f"> ground_truth_gap {timeouts.ground_truth_gap} s"
+            )
+        if self.b.odom is not None:
+            silent = self.b.odom.silent_for()
+            if silent > timeouts.robot_silence:
+                self._abort(
+                    f"robot silent: no odometry ({self.b.odom.topic}) for {silent:.2f} s "
+                    f"> robot_silence {timeouts.robot_silence} s"
+                )
+
+    def _abort(self, reason: str) -> None:
+        exc = TrialAborted(f"trial {self.trial.trial_id}: {reason}")
+        if self.t0_ns is not None:
+            exc.record = self._record("aborted")  # type: ignore[attr-defined]
+        raise exc
+
+    def _sleep(self) -> None:
+        time.sleep(POLL)
+
+    def _speed(self) -> float | None:
+        """Speed (m/s) over the newest ``SPEED_WINDOW`` s of ground truth (spec.standstill)."""
+        from isoplan.spec.standstill import SPEED_WINDOW
+
+        latest = self.b.ground_truth.latest()
+        if latest is None:
+            return None
+        win = self.b.ground_truth.window(latest[0] - int(SPEED_WINDOW * 1e9))
+        if win.shape[0] < 2 or win[-1, 0] - win[0, 0] < 0.8 * SPEED_WINDOW:
+            return None
+        return float(
+            np.hypot(win[-1, 1] - win[0, 1], win[-1, 2] - win[0, 2]) / (win[-1, 0] - win[0, 0])
+        )
+
+    def _update_still(self, t: float) -> float:
+        """Seconds the robot has been at standstill (0 when moving)."""
+        speed = self._speed()
+        if speed is None or speed >= self.still_speed:
+            self.still_since = None
+            return 0.0
+        if self.still_since is None:
+            self.still_since = t
+        return t - self.still_since
+
+    # link and start --------------------------------------------------------------------
+
+    def _await_link(self) -> None:
+        """Wait for ground truth (and odometry) to flow; pause for the operator if not."""
+        timeouts = self.profile.timeouts
+        needed = [s for s in (self.b.ground_truth, self.b.odom) if s is not None]
+        asked = False
+        while True:
+            end = time.monotonic() + timeouts.reconnect
+            while time.monotonic() < end:
+                self._check(during_trial=False)
+                if all(s.silent_for() <= timeouts.ground_truth_gap for s in needed):
+                    return
+                if self.world is None:
+                    self.world = self.b._offer_trial(self.trial)
+                self._sleep()
+            silent = ", ".join(
+                s.topic for s in needed if s.silent_for() > timeouts.ground_truth_gap
+            )
+            if asked:
+                raise TrialAborted(
+                    f"trial {self.trial.trial_id}: robot unreachable: no data on {silent} "
+                    f"after the operator's confirmation ({self.b.link.describe()})"
+                )
+            step = (
+                f"robot or motion capture silent ({silent}) for {timeouts.reconnect:.0f} s on "
+                f"{self.b.link.describe()}: check the robot and the link"
+            )
+            self._operator(step)
+            asked = True
+
+    def _operator(self, step: str) -> None:
+        how = self.b._operator.confirm(step)
+        self.pre_events.append(f"{how}: {step}")
+
+    def _distance_to(self, pose: Pose2) -> float:
+        now = self.b._pose_F()
+        if now is None:
+            return math.inf
+        return math.hypot(now[1] - pose[0], now[2] - pose[1])
+
+    def _ensure_at_start(self) -> None:
+        """The robot must be at P0 within ``start_tolerance`` (drive back or ask)."""
+        start, tol = self.trial.start, self.profile.start_tolerance
+        if self._distance_to(start) <= tol:
+            return
+        if self.profile.return_mode == "drive":
+            self.b._send_goal(start)
+            begin = self._now_abs()
+            limit = self.profile.timeouts.goal
+            while self._now_abs() - begin < limit:
+                self._check()
+                t = self._now_abs()
+                still = self._update_still(t)
+                if still >= self.hold and self._distance_to(start) <= tol:
+                    self.still_since = None
+                    return
+                if still >= self.profile.timeouts.stall:
+                    break
+                self._sleep()
+            self.still_since = None
+        self._operator(
+            f"place the robot at P0 ({start[0]:.3f} m, {start[1]:.3f} m, {start[2]:.1f} deg) "
+            f"with load {self.trial.load!r}; it is {self._distance_to(start):.3f} m away"
+        )
+        settle = time.monotonic() + 2.0
+        while time.monotonic() < settle:
+            self._check(during_trial=False)
+            if self._distance_to(start) <= tol:
+                return
+            self._sleep()
+        raise TrialAborted(
+            f"trial {self.trial.trial_id}: robot not at P0 after the operator's confirmation: "
+            f"{self._distance_to(start):.3f} m away > start_tolerance {tol} m"
+        )
+
+    def _now_abs(self) -> float:
+        latest = self.b.ground_truth.latest()
+        return latest[0] / 1e9 if latest is not None else 0.0
+
+    # goals ---------------------------------------------------------------------------
+
+    def execute(self) -> TrialRecord:
+        b, trial = self.b, self.trial
+        self.world = b._offer_trial(trial)
+        if self.world is not None:  # a simulated world was (re)built: forget the old one
+            for stream in (b.ground_truth, b.odom):
+                if stream is not None:
+                    stream.clear(forget_link=True)
+        self._await_link()
+        self._ensure_at_start()
+        for stream in (b.ground_truth, b.odom):
+            if stream is not None:
+                stream.clear()
+        settle = time.monotonic() + 1.0
+        while b.ground_truth.latest() is None:
+            self._check(during_trial=time.monotonic() > settle)
+            self._sleep()
+        latest = b.ground_truth.latest()
+        self.t0_ns = latest[0]
+        self.map_before = b.map.value if b.map is not None else None
+        termination = self._drive()
+        return self._record(termination)
+
+    def _drive(self) -> str:
+        """Send the goals in order; return the termination (``TrialRecord.termination``)."""
+        trial, timeouts = self.trial, self.profile.timeouts
+        goals = trial.command_poses
+        for i, goal in enumerate(goals):
+            self.b._send_goal(goal)
+            sent = self._now()
+            stop = trial.stops[i] or i == len(goals) - 1
+            self.still_since = None
+            while True:
+                self._check()
+                t = self._now()
+                if t > trial.time_limit:
+                    self.events.append(Event(t, "aborted_by_robot", f"time limit at goal {i}"))
+                    return "time_limit"
+                if t - sent > timeouts.goal:
+                    self.events.append(Event(t, "aborted_by_robot", f"goal {i} timeout"))
+                    return "time_limit"
+                d = self._distance_to(goal)
+                if not stop:
+                    if d <= self.radius:
+                        self.events.append(Event(t, "goal_reached", str(i)))
+                        break
+                    self._sleep()
+                    continue
+                still = self._update_still(t)
+                if still > 0 and d <= trial.goal_tolerance:
+                    if still >= self.hold + self.average + ARRIVAL_MARGIN:
+                        self.events.append(Event(self.still_since, "goal_reached", str(i)))
+                        break
+                elif still >= timeouts.stall:
+                    self.events.append(Event(self.still_since, "stopped", str(i)))
+                    return "stopped"
+                self._sleep()
+        return "goal_reached"
+
+    # record --------------------------------------------------------------------------
+
+    def _record(self, termination: str) -> TrialRecord:
+        from isoplan.spec.standstill import attained_poses
+
+        b, trial = self.b, self.trial
+        gt_stamps, gt_rows = b.ground_truth.since(self.t0_ns)
+        t = (gt_stamps - self.t0_ns) / 1e9
+        xyt = b.X_FG.apply_array(gt_rows[:, 1:4]) if gt_rows.size else np.empty((0, 3))
+        ground_truth = np.column_stack([t, xyt]) if t.size else np.empty((0, 4))
+        latency = (gt_rows[:, 0] - gt_stamps) / 1e9 if t.size else np.empty(0)
+        extras: dict[str, Any] = {
+            "link": b.link.describe(),
+            "convention": b.keys.convention,
+            "ground_truth_key": b.ground_truth.key,
+            "ground_truth_samples": int(t.size),
+            "ground_truth_out_of_order": int(b.ground_truth.out_of_order),
+            "ground_truth_receive_offset_s": [round(float(v), 6) for v in latency],
+        }
+        if t.size:
+            recv_gaps = np.diff(gt_rows[:, 0]) / 1e9 if t.size > 1 else np.zeros(1)
+            extras.update(
+                ground_truth_latency_median_s=float(np.median(latency)),
+                ground_truth_latency_p99_s=float(np.percentile(latency, 99)),
+                ground_truth_latency_max_s=float(latency.max()),
+                ground_truth_max_gap_s=float(recv_gaps.max()),
+                ground_truth_rate_hz=float((t.size - 1) / t[-1]) if t[-1] > 0 else 0.0,
+            )
+        if b.keys.attached:
+            extras["ground_truth_lost"] = int(b.ground_truth.lost)
+        if self.world is not None:
+            extras["world"] = self.world
+        odometry = None
+        if b.odom is not None:
+            od_stamps, od_rows = b.odom.since(self.t0_ns)
+            if od_stamps.size:
+                odometry = np.column_stack([(od_stamps - self.t0_ns) / 1e9, od_rows[:, 1:4]])
+        events = [Event(0.0, "operator", text) for text in self.pre_events] + self.events
+        duration = float(t[-1]) if t.size else 0.0
+        return TrialRecord(
+            trial_id=trial.trial_id,
+            ground_truth=ground_truth,
+            attained=attained_poses(ground_truth, trial),
+            termination=termination,
+            duration=duration,
+            odometry=odometry,
+            events=tuple(events),
+            occupancy_map=self._map(),
+            conditions={key: float(s.value) for key, s in b.sensors.items() if s.value is not None},
+            extras=extras,
+        )
+
+    def _map(self) -> OccupancyGrid | None:
+        """The newest map (clause 10), its origin carried into F by ``map_from_facility``."""
+        if self.b.map is None or self.b.map.value is None or self.trial.clause != "mapping":
+            return None
+        grid: OccupancyGrid = self.b.map.value
+        return OccupancyGrid(
+            data=grid.data,
+            resolution=grid.resolution,
+            origin=self.b.X_MF.inverse().apply(grid.origin),
+        )

@@ -1,0 +1,140 @@
+"""Zenoh key expressions of ROS 2 topics in the two conventions isoplan speaks.
+
+- ``ros2dds`` (zenoh-bridge-ros2dds): the key is the topic name without its leading slash,
+  prefixed by the bridge namespace when one is set; the payload is plain CDR.
+- ``rmw_zenoh`` (ROS 2 natively on Zenoh):
+  ``<domain>/<namespace/topic>/<pkg>::msg::dds_::<Type>_/<type hash>`` where the hash is the
+  RIHS01 hash of the type (``TypeHashNotSupported`` on Humble); every sample carries the
+  33-byte rmw attachment (int64 sequence number, int64 source time stamp in ns, a length
+  byte 16 and the 16-byte publisher GID, little endian), without which ROS drops it.
+
+Subscriptions in the rmw_zenoh convention match any hash (``*``) so that a Humble and a
+Jazzy robot are both heard; publications use the hash of the profile's ``ros_distro``.
+The emulated operator channel (``isoplan/trial``) lives under the namespace in both
+conventions (docs/zenoh.md).
+"""
+
+from __future__ import annotations
+
+import os
+import struct
+import threading
+from dataclasses import dataclass
+
+from isoplan.spec.errors import BackendProtocolError
+from isoplan.spec.lab_profile import LabProfile
+
+HUMBLE_HASH = "TypeHashNotSupported"
+"""The type-hash segment rmw_zenoh uses on ROS 2 Humble (no type hashes there)."""
+
+ATTACHMENT_SIZE = 33
+_ATTACHMENT = struct.Struct("<qqB16s")
+
+TRIAL_CHANNEL = "isoplan/trial"
+"""Key (under the namespace) of the emulated operator channel: a query carrying a Trial's JSON."""
+FAULT_CHANNEL = "isoplan/sim/fault"
+"""Key (under the namespace) on which tests inject faults into ``isoplan sim-robot``."""
+
+
+def strip_slashes(name: str) -> str:
+    """A topic or namespace without leading/trailing slashes (``/a/b/`` -> ``a/b``)."""
+    return "/".join(part for part in name.split("/") if part)
+
+
+def dds_type_name(msgtype: str) -> str:
+    """The DDS name of a ROS type: ``geometry_msgs/msg/PoseStamped`` ->
+    ``geometry_msgs::msg::dds_::PoseStamped_``."""
+    parts = msgtype.split("/")
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"not a ROS 2 message type name (pkg/msg/Type): {msgtype!r}")
+    pkg, sub, name = parts
+    return f"{pkg}::{sub}::dds_::{name}_"
+
+
+def type_hash(msgtype: str, distro: str) -> str:
+    """The type-hash key segment rmw_zenoh uses for ``msgtype`` on ``distro``."""
+    if distro.lower() == "humble":
+        return HUMBLE_HASH
+    from isoplan.backends import rosio
+
+    return str(rosio.typestore().hash_rihs01(msgtype))
+
+
+def encode_attachment(sequence: int, source_ns: int, gid: bytes) -> bytes:
+    """The 33-byte rmw_zenoh attachment of one sample."""
+    if len(gid) != 16:
+        raise ValueError(f"an rmw_zenoh GID has 16 bytes, got {len(gid)}")
+    return _ATTACHMENT.pack(int(sequence), int(source_ns), 16, gid)
+
+
+def decode_attachment(data: bytes, *, key: str) -> tuple[int, int, bytes]:
+    """``(sequence, source_ns, gid)`` of an rmw_zenoh attachment; raises on a malformed one."""
+    if len(data) != ATTACHMENT_SIZE or data[16] != 16:
+        raise BackendProtocolError(
+            f"key {key}: rmw_zenoh attachment must be {ATTACHMENT_SIZE} bytes "
+            f"(seq, time stamp, 16-byte GID), got {len(data)}"
+        )
+    seq, stamp, _, gid = _ATTACHMENT.unpack(data)
+    return seq, stamp, gid
+
+
+@dataclass(frozen=True)
+class KeyScheme:
+    """Key expressions for one lab profile (convention, namespace, domain, distro)."""
+
+    convention: str
+    namespace: str = ""
+    domain_id: int = 0
+    ros_distro: str = "jazzy"
+
+    @classmethod
+    def from_profile(cls, profile: LabProfile) -> KeyScheme:
+        return cls(
+            convention=profile.convention,
+            namespace=strip_slashes(profile.namespace),
+            domain_id=profile.domain_id,
+            ros_distro=profile.ros_distro,
+        )
+
+    @property
+    def attached(self) -> bool:
+        """True when every sample must carry the rmw attachment."""
+        return self.convention == "rmw_zenoh"
+
+    def _topic(self, topic: str) -> str:
+        name = strip_slashes(topic)
+        if not name:
+            raise ValueError(f"empty topic name {topic!r}")
+        return f"{self.namespace}/{name}" if self.namespace else name
+
+    def publish_key(self, topic: str, msgtype: str) -> str:
+        """The key a publisher of ``topic`` (type ``msgtype``) puts on."""
+        if self.convention == "ros2dds":
+            return self._topic(topic)
+        hash_ = type_hash(msgtype, self.ros_distro)
+        return f"{self.domain_id}/{self._topic(topic)}/{dds_type_name(msgtype)}/{hash_}"
+
+    def subscribe_key(self, topic: str, msgtype: str) -> str:
+        """The key expression a subscriber of ``topic`` listens on (any type hash)."""
+        if self.convention == "ros2dds":
+            return self._topic(topic)
+        return f"{self.domain_id}/{self._topic(topic)}/{dds_type_name(msgtype)}/*"
+
+    def isoplan_key(self, channel: str) -> str:
+        """An isoplan channel (``TRIAL_CHANNEL``, ``FAULT_CHANNEL``) under the namespace."""
+        return f"{self.namespace}/{channel}" if self.namespace else channel
+
+
+class Attacher:
+    """Sequence numbers and a GID for one rmw_zenoh publisher (thread-safe)."""
+
+    def __init__(self, gid: bytes | None = None) -> None:
+        self.gid = gid if gid is not None else os.urandom(16)
+        self._seq = 0
+        self._lock = threading.Lock()
+
+    def next(self, source_ns: int) -> bytes:
+        with self._lock:
+            self._seq += 1
+            seq = self._seq
+        return encode_attachment(seq, source_ns, self.gid)

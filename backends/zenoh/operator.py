@@ -1,0 +1,44 @@
+"""Operator prompts of the zenoh backend (the lab's person in the loop) and their record.
+
+The runner may hand a ``prompt`` callable in the backend settings (``prompt(text) -> bool``);
+otherwise ``yes: true`` confirms every step (recorded as auto-confirmed), and without either
+the backend asks on the terminal. A refused step or no terminal aborts the trial
+(``TrialAborted``): the backend never goes on without the confirmation it asked for.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from isoplan.spec.errors import TrialAborted
+
+Prompt = Callable[[str], bool]
+
+
+def _terminal(text: str) -> bool:
+    if not sys.stdin or not sys.stdin.isatty():
+        raise TrialAborted(f"operator needed but no terminal to ask: {text}")
+    answer = input(f"[isoplan] {text} -- done? [Y/n] ").strip().lower()
+    return answer in ("", "y", "yes")
+
+
+class Operator:
+    """Asks for one step at a time and keeps each confirmation as ``(step, how)``."""
+
+    def __init__(self, settings: Mapping[str, Any]) -> None:
+        self._prompt: Prompt | None = settings.get("prompt")
+        self._yes = bool(settings.get("yes", False))
+
+    def confirm(self, step: str) -> str:
+        """Ask for ``step``; return how it was confirmed (``confirmed``/``auto-confirmed``)."""
+        if self._prompt is not None:
+            ok, how = bool(self._prompt(step)), "confirmed"
+        elif self._yes:
+            ok, how = True, "auto-confirmed"
+        else:
+            ok, how = _terminal(step), "confirmed"
+        if not ok:
+            raise TrialAborted(f"operator declined: {step}")
+        return how

@@ -1,0 +1,287 @@
+"""``isoplan sim-robot``: a simulated robot served over Zenoh exactly as a real one appears.
+
+The robot answers on the lab profile's topics in either key convention: it subscribes to
+``geometry_msgs/PoseStamped`` goals (map frame), and publishes ground truth (a motion-capture
+``PoseStamped`` at the measurement rate, with measurement noise), ``nav_msgs/Odometry``,
+``nav_msgs/OccupancyGrid`` and the condition topics the profile names. Since a simulator
+has no operator to place the robot and the obstacles, it declares a queryable on the
+emulated operator channel ``isoplan/trial``: the backend's query carries the Trial's JSON,
+the server builds that trial's world (robot at P0, objects placed) and replies. Contacts
+are reported on ``isoplan/events`` (``std_msgs/String`` JSON ``{"stamp_ns", "kind",
+"detail"}``), the emulated observer of the lab.
+
+The robot model is the drake backend's ``LiveRobot`` (``backends/drake/live.py``):
+``LiveRobot(plan, trial, seed)`` with ``set_goal(pose, stop)``, ``step(dt) -> LiveState``
+and ``occupancy_map()``; any factory with that interface can be given instead.
+
+Faults for rehearsals and tests arrive as JSON on ``isoplan/sim/fault``:
+``{"mocap_silence": s}`` stops the ground truth for ``s`` wall-clock seconds,
+``{"malformed": "ground_truth"}`` publishes one undecodable payload on that topic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+from isoplan.backends import rosio
+from isoplan.spec.lab_profile import LabProfile
+from isoplan.spec.trial import OccupancyGrid, Pose2, Trial
+
+from .frames import Planar
+from .keys import FAULT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
+from .link import LinkSettings, open_session
+from .sensors import SENSORS
+
+EVENT_CHANNEL = "isoplan/events"
+
+
+class RobotModel(Protocol):
+    """The live-simulation interface sim-robot drives (drake's ``LiveRobot``)."""
+
+    def set_goal(self, pose: Pose2, stop: bool) -> None: ...
+
+    def step(self, dt: float) -> Any: ...
+
+    def occupancy_map(self) -> OccupancyGrid | None: ...
+
+
+ModelFactory = Callable[[Any, Trial, int], RobotModel]
+"""``factory(plan, trial, seed) -> RobotModel``."""
+
+
+def drake_factory(plan: Any, trial: Trial, seed: int) -> RobotModel:
+    """The drake backend's live robot (imported on first use)."""
+    from isoplan.backends.drake.live import LiveRobot
+
+    return LiveRobot(plan, trial, seed)
+
+
+@dataclass
+class SimSettings:
+    """How the simulated robot runs: clock, measurement system, slow topics."""
+
+    speed_factor: float = 1.0
+    """Simulated seconds per wall-clock second."""
+    rate_hz: float = 100.0
+    """Motion-capture rate (simulated clock)."""
+    noise_m: float = 0.0005
+    noise_deg: float = 0.05
+    odom_every: int = 2
+    """Odometry is published every this many measurement steps."""
+    map_period: float = 1.0
+    """s (simulated) between two map publications."""
+    conditions: dict[str, float] = field(default_factory=dict)
+    """Condition key (``temperature_degC``...) -> value published on the sensor topics."""
+    seed: int = 0
+
+
+def _xyt(pose: Any) -> Pose2:
+    x, y, th = (float(v) for v in pose)
+    return x, y, th
+
+
+class SimRobotServer:
+    """Serves one simulated robot on a Zenoh session until ``stop()``."""
+
+    def __init__(
+        self,
+        link: LinkSettings,
+        profile: LabProfile,
+        *,
+        plan: Any = None,
+        factory: ModelFactory = drake_factory,
+        settings: SimSettings | None = None,
+    ) -> None:
+        self.link, self.profile, self.plan, self.factory = link, profile, plan, factory
+        self.settings = settings or SimSettings()
+        self.keys = KeyScheme.from_profile(profile)
+        self.X_MF = Planar.of(profile.map_from_facility)
+        self.X_GF = Planar.of(profile.ground_truth_from_facility)
+        self._rng = np.random.default_rng(self.settings.seed)
+        self._lock = threading.Lock()
+        self._model: RobotModel | None = None
+        self._trial: Trial | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._session: Any = None
+        self._entities: list[Any] = []
+        self._pubs: dict[str, tuple[Any, Attacher]] = {}
+        self._mocap_silent_until = 0.0
+        self._malformed: set[str] = set()
+        self._touching: set[str] = set()
+        self.sim_t = 0.0
+        self.epoch_ns = time.time_ns()
+        self.goals_received = 0
+        self.trials_received = 0
+
+    # --- session ----------------------------------------------------------------------
+
+    def start(self) -> SimRobotServer:
+        """Open the session, declare the entities and start the simulation thread."""
+        self._session = open_session(self.link)
+        topics = self.profile.topics
+        self._publisher("ground_truth", topics.ground_truth, rosio.POSE_STAMPED)
+        if topics.odom:
+            self._publisher("odom", topics.odom, rosio.ODOMETRY)
+        if topics.map:
+            self._publisher("map", topics.map, rosio.OCCUPANCY_GRID)
+        for sensor in SENSORS:
+            topic = getattr(topics, sensor.profile_key)
+            if topic:
+                self._publisher(sensor.condition, topic, sensor.msgtype)
+        self._events = self._session.declare_publisher(self.keys.isoplan_key(EVENT_CHANNEL))
+        s = self._session
+        self._entities += [
+            s.declare_subscriber(
+                self.keys.subscribe_key(topics.goal, rosio.POSE_STAMPED), self._on_goal
+            ),
+            s.declare_queryable(self.keys.isoplan_key(TRIAL_CHANNEL), self._on_trial),
+            s.declare_subscriber(self.keys.isoplan_key(FAULT_CHANNEL), self._on_fault),
+        ]
+        self._thread = threading.Thread(target=self._loop, name="sim-robot", daemon=True)
+        self._thread.start()
+        return self
+
+    def _publisher(self, name: str, topic: str, msgtype: str) -> None:
+        import zenoh
+
+        pub = self._session.declare_publisher(
+            self.keys.publish_key(topic, msgtype), congestion_control=zenoh.CongestionControl.BLOCK
+        )
+        self._pubs[name] = (pub, Attacher())
+
+    def stop(self) -> None:
+        """Stop the simulation and close the session (idempotent)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=5.0)
+            self._thread = None
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def wait(self) -> None:
+        """Block until ``stop()`` (or Ctrl-C in the caller)."""
+        while not self._stop.wait(0.5):
+            pass
+
+    # --- callbacks --------------------------------------------------------------------
+
+    def _on_trial(self, query: Any) -> None:
+        """Emulated operator: build the world of the trial in the query and reply."""
+        try:
+            trial = Trial.from_json(json.loads(query.payload.to_bytes()))
+            model = self.factory(self.plan, trial, trial.seed)
+        except Exception as exc:
+            query.reply_err(f"cannot set up the trial: {type(exc).__name__}: {exc}".encode())
+            return
+        with self._lock:
+            self._model, self._trial = model, trial
+            self._touching = set()
+            self.trials_received += 1
+        query.reply(query.key_expr, f"sim-robot: world of trial {trial.trial_id} ready".encode())
+
+    def _on_goal(self, sample: Any) -> None:
+        try:
+            msg = rosio.deserialize(sample.payload.to_bytes(), rosio.POSE_STAMPED)
+            _, *pose_M = rosio.decode_pose(msg)
+        except Exception:
+            return  # a robot ignores goals it cannot read
+        pose_F = self.X_MF.inverse().apply(tuple(pose_M))
+        with self._lock:
+            if self._model is None:
+                return
+            self._model.set_goal(pose_F, self._stops_at(pose_F))
+            self.goals_received += 1
+
+    def _stops_at(self, pose_F: Pose2) -> bool:
+        """Whether the task program stops at this goal (the trial's ``stops``)."""
+        trial = self._trial
+        if trial is None:
+            return True
+        for i, goal in enumerate(trial.command_poses):
+            if math.hypot(goal[0] - pose_F[0], goal[1] - pose_F[1]) < 1e-3:
+                return bool(trial.stops[i]) or i == len(trial.command_poses) - 1
+        return True
+
+    def _on_fault(self, sample: Any) -> None:
+        try:
+            fault = json.loads(sample.payload.to_bytes())
+        except ValueError:
+            return
+        if "mocap_silence" in fault:
+            self._mocap_silent_until = time.monotonic() + float(fault["mocap_silence"])
+        if "malformed" in fault:
+            self._malformed.add(str(fault["malformed"]))
+
+    # --- simulation -------------------------------------------------------------------
+
+    def _put(self, name: str, raw: bytes, stamp_ns: int) -> None:
+        pub, attacher = self._pubs[name]
+        if name in self._malformed:
+            self._malformed.discard(name)
+            raw = b"\x00\x01\x00\x00\xde\xad"
+        attachment = attacher.next(stamp_ns) if self.keys.attached else None
+        pub.put(raw, attachment=attachment)
+
+    def _loop(self) -> None:
+        s = self.settings
+        dt = 1.0 / s.rate_hz
+        wall0 = time.monotonic()
+        sim0 = self.sim_t
+        step = 0
+        next_map = 0.0
+        while not self._stop.is_set():
+            with self._lock:
+                model = self._model
+                state = model.step(dt) if model is not None else None
+            self.sim_t += dt
+            step += 1
+            stamp = self.epoch_ns + int(round(self.sim_t * 1e9))
+            if state is not None:
+                self._publish_state(state, stamp, step)
+                if self.sim_t >= next_map and "map" in self._pubs:
+                    next_map = self.sim_t + s.map_period
+                    self._publish_slow(model, stamp)
+            ahead = (self.sim_t - sim0) / s.speed_factor - (time.monotonic() - wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+            elif ahead < -0.5:  # cannot keep up: re-anchor instead of bursting
+                wall0, sim0 = time.monotonic(), self.sim_t
+
+    def _publish_state(self, state: Any, stamp: int, step: int) -> None:
+        s = self.settings
+        x, y, th = _xyt(state.pose)
+        if time.monotonic() >= self._mocap_silent_until:
+            nx, ny = self._rng.normal(0.0, s.noise_m, 2) if s.noise_m > 0 else (0.0, 0.0)
+            nth = self._rng.normal(0.0, s.noise_deg) if s.noise_deg > 0 else 0.0
+            gx, gy, gth = self.X_GF.apply((x + nx, y + ny, th + nth))
+            raw = rosio.serialize(rosio.pose_stamped(stamp, gx, gy, gth, "mocap"))
+            self._put("ground_truth", raw, stamp)
+        if "odom" in self._pubs and step % s.odom_every == 0:
+            ex, ey, eth = _xyt(getattr(state, "estimated", state.pose))
+            vx, vy, wz = (float(v) for v in getattr(state, "velocity", (0.0, 0.0, 0.0)))
+            raw = rosio.serialize(rosio.odometry(stamp, ex, ey, eth, vx=vx, vy=vy, wz_deg=wz))
+            self._put("odom", raw, stamp)
+        touching = {str(c) for c in getattr(state, "contacts", ()) or ()}
+        new, self._touching = touching - self._touching, touching
+        for contact in sorted(new):
+            text = json.dumps({"stamp_ns": stamp, "kind": "contact", "detail": str(contact)})
+            self._events.put(rosio.serialize(rosio.string_msg(text)))
+
+    def _publish_slow(self, model: RobotModel, stamp: int) -> None:
+        grid = model.occupancy_map()
+        if grid is not None:
+            grid_M = OccupancyGrid(grid.data, grid.resolution, self.X_MF.apply(grid.origin))
+            self._put("map", rosio.serialize(rosio.occupancy_grid(grid_M, stamp)), stamp)
+        for sensor in SENSORS:
+            value = self.settings.conditions.get(sensor.condition)
+            if sensor.condition in self._pubs and value is not None:
+                self._put(sensor.condition, rosio.serialize(sensor.build(value, stamp)), stamp)

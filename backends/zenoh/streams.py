@@ -1,0 +1,151 @@
+"""Receive buffers of the subscribed topics, filled from Zenoh callback threads.
+
+Every sample is decoded on arrival (rosbags CDR); a payload that does not decode is kept as
+a ``BackendProtocolError`` naming the topic and the key, raised by the backend at its next
+check, so a bad publisher never goes unnoticed and never crashes the callback thread.
+Pose samples keep the capture stamp (``header.stamp``) and the receive time side by side;
+samples whose stamp goes backwards are dropped and counted (ISO 18646-2 5.3: the
+measurement is a time series of one system).
+"""
+
+from __future__ import annotations
+
+import bisect
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from isoplan.backends import rosio
+from isoplan.spec.errors import BackendProtocolError
+
+from .keys import decode_attachment
+
+
+class _Base:
+    def __init__(self, topic: str, key: str, msgtype: str, attached: bool) -> None:
+        self.topic, self.key, self.msgtype, self.attached = topic, key, msgtype, attached
+        self.lock = threading.Lock()
+        self.error: BackendProtocolError | None = None
+        self.last_receive_ns: int | None = None
+        self.received = 0
+        self._seq: dict[bytes, int] = {}
+        self.lost = 0
+
+    def __call__(self, sample: Any) -> None:
+        """Zenoh subscriber callback."""
+        recv = time.time_ns()
+        key = str(sample.key_expr)
+        try:
+            attachment = sample.attachment
+            if self.attached and attachment is not None:
+                seq, _, gid = decode_attachment(attachment.to_bytes(), key=key)
+                previous = self._seq.get(gid)
+                if previous is not None and seq > previous + 1:
+                    self.lost += seq - previous - 1
+                self._seq[gid] = seq
+            msg = rosio.deserialize(sample.payload.to_bytes(), self.msgtype)
+            self._take(msg, recv)
+        except BackendProtocolError as exc:
+            with self.lock:
+                if self.error is None:
+                    self.error = BackendProtocolError(f"topic {self.topic} (key {key}): {exc}")
+            return
+        except Exception as exc:  # a decoded message lacking the fields of its type
+            with self.lock:
+                if self.error is None:
+                    self.error = BackendProtocolError(
+                        f"topic {self.topic} (key {key}): not a {self.msgtype}: {exc}"
+                    )
+            return
+        with self.lock:
+            self.last_receive_ns = recv
+            self.received += 1
+
+    def _take(self, msg: Any, recv_ns: int) -> None:
+        raise NotImplementedError
+
+    def silent_for(self, now_ns: int | None = None) -> float:
+        """Seconds since the last good sample (inf if none yet)."""
+        if self.last_receive_ns is None:
+            return float("inf")
+        return ((now_ns or time.time_ns()) - self.last_receive_ns) / 1e9
+
+
+class PoseStream(_Base):
+    """``PoseStamped`` or ``Odometry`` samples: stamp, receive time and planar pose."""
+
+    def __init__(self, topic: str, key: str, msgtype: str, attached: bool) -> None:
+        super().__init__(topic, key, msgtype, attached)
+        self._decode: Callable[[Any], tuple[int, float, float, float]] = (
+            rosio.decode_odometry if msgtype == rosio.ODOMETRY else rosio.decode_pose
+        )
+        self.stamps: list[int] = []
+        self.rows: list[tuple[int, float, float, float]] = []
+        self.out_of_order = 0
+
+    def _take(self, msg: Any, recv_ns: int) -> None:
+        stamp, x, y, th = self._decode(msg)
+        with self.lock:
+            if self.stamps and stamp <= self.stamps[-1]:
+                self.out_of_order += 1
+                return
+            self.stamps.append(stamp)
+            self.rows.append((recv_ns, x, y, th))
+
+    def clear(self, *, forget_link: bool = False) -> None:
+        """Forget the buffered samples (a new trial starts); counters restart too.
+
+        ``forget_link`` also forgets when the last sample came, so the link counts as silent
+        until a new one arrives.
+        """
+        with self.lock:
+            if forget_link:
+                self.last_receive_ns = None
+            self.stamps, self.rows = [], []
+            self.out_of_order = 0
+            self.lost = 0
+
+    def latest(self) -> tuple[int, float, float, float] | None:
+        """``(stamp_ns, x, y, theta_deg)`` of the newest sample, or None."""
+        with self.lock:
+            if not self.stamps:
+                return None
+            _, x, y, th = self.rows[-1]
+            return self.stamps[-1], x, y, th
+
+    def window(self, since_ns: int) -> np.ndarray:
+        """(N, 4) ``stamp_s, x, y, theta`` of the samples stamped at or after ``since_ns``."""
+        with self.lock:
+            i = bisect.bisect_left(self.stamps, since_ns)
+            stamps, rows = self.stamps[i:], self.rows[i:]
+        if not stamps:
+            return np.empty((0, 4))
+        out = np.empty((len(stamps), 4))
+        out[:, 0] = np.asarray(stamps, dtype=np.int64) / 1e9
+        out[:, 1:] = np.asarray(rows)[:, 1:]
+        return out
+
+    def since(self, since_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps_ns int64, rows (N, 4) ``recv_ns, x, y, theta``) from ``since_ns`` on."""
+        with self.lock:
+            i = bisect.bisect_left(self.stamps, since_ns)
+            stamps, rows = self.stamps[i:], self.rows[i:]
+        return np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float).reshape(-1, 4)
+
+
+class LatestStream(_Base):
+    """Keeps the newest decoded value of a slow topic (map, conditions)."""
+
+    def __init__(
+        self, topic: str, key: str, msgtype: str, attached: bool, convert: Callable[[Any], Any]
+    ) -> None:
+        super().__init__(topic, key, msgtype, attached)
+        self._convert = convert
+        self.value: Any = None
+
+    def _take(self, msg: Any, recv_ns: int) -> None:
+        value = self._convert(msg)
+        with self.lock:
+            self.value = value
