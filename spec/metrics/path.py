@@ -1,0 +1,276 @@
+"""ISO 18646-2 clause 8 [default]: path deviation.
+
+Per trial: the deviation of every attained sample is its exact distance to the commanded
+polyline (closest point over all segments); max, mean and RMS over the samples; the heading
+deviation is recast(θ - heading of the closest segment), ties to the earlier segment; a
+corner zone of ±``corner_zone`` (arc length) around every interior vertex is reported apart
+from the straight parts.
+
+Across trials (ISO 9283 style): stations every ``station_spacing`` along the commanded
+path; at each station the attained paths cross the line normal to the path (the bisector
+of the two legs at a vertex); the crossing nearest the command point is used. Over the
+stations crossed by every trial: AT_p = max_i |barycentre_i - c_i| and
+RT_p = max_i (l̄_i + 3 S_li), l_ij = |crossing_ij - barycentre_i|.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from isoplan.spec.errors import MetricError
+from isoplan.spec.metrics.common import (
+    Metric,
+    aggregate_metric,
+    bootstrap_interval,
+    keep,
+    metric,
+    recast_deg,
+)
+from isoplan.spec.metrics.geometry import closest_on_segments, polyline_arclength
+from isoplan.spec.trial import Trial, TrialRecord
+
+CLAUSE = "path_deviation"
+VERSION = "8-1"
+STATION_CELLS = 2_000_000
+"""Upper bound of stations × samples held at once by :func:`station_crossings`."""
+
+
+@dataclass(frozen=True)
+class PathDeviation:
+    """Result of :func:`path_deviation`: metres, heading in degrees (None without heading).
+
+    ``distance`` and ``arc_length`` (of the closest point along the path) are per sample;
+    ``heading_error`` is the signed per-sample heading deviation or None.
+    """
+
+    max: float
+    mean: float
+    rms: float
+    n: int
+    heading_max: float | None
+    heading_mean: float | None
+    heading_rms: float | None
+    distance: np.ndarray = field(repr=False, compare=False)
+    arc_length: np.ndarray = field(repr=False, compare=False)
+    heading_error: np.ndarray | None = field(repr=False, compare=False)
+
+
+def clean_polyline(command_path: np.ndarray) -> np.ndarray:
+    """The polyline (k, 2) without repeated consecutive vertices; at least 2 vertices."""
+    v = np.asarray(command_path, dtype=float)
+    if v.ndim != 2 or v.shape[1] != 2:
+        raise MetricError(f"command path must have shape (k, 2), got {v.shape}")
+    if not np.isfinite(v).all():
+        raise MetricError("command path must be finite")
+    if v.shape[0]:
+        v = v[np.concatenate([[True], np.any(np.diff(v, axis=0) != 0, axis=1)])]
+    if v.shape[0] < 2:
+        raise MetricError("command path needs at least 2 distinct vertices")
+    return v
+
+
+def path_deviation(command_path: np.ndarray, trajectory: np.ndarray) -> PathDeviation:
+    """ISO 18646-2 clause 8: max / mean / RMS distance of samples (N, 2|3) to the polyline (k, 2).
+
+    With (N, 3) samples ``[x_m, y_m, theta_deg]`` the heading deviation (max and mean of
+    |Δθ|, RMS of Δθ) against the closest segment's direction is returned as well.
+    """
+    v = clean_polyline(command_path)
+    p = np.asarray(trajectory, dtype=float)
+    if p.ndim != 2 or p.shape[1] not in (2, 3):
+        raise MetricError(f"trajectory must have shape (N, 2) or (N, 3), got {p.shape}")
+    if p.shape[0] == 0:
+        raise MetricError("trajectory has no samples")
+    if not np.isfinite(p).all():
+        raise MetricError("trajectory samples must be finite")
+    close = closest_on_segments(p, v[:-1], v[1:])
+    d = close.distance
+    seg_len = np.hypot(*np.diff(v, axis=0).T)
+    arc = polyline_arclength(v)[close.segment] + close.u * seg_len[close.segment]
+    heading = None
+    hmax = hmean = hrms = None
+    if p.shape[1] == 3:
+        seg_dir = np.degrees(np.arctan2(*np.diff(v, axis=0).T[::-1]))
+        heading = recast_deg(p[:, 2] - seg_dir[close.segment])
+        ah = np.abs(heading)
+        hmax, hmean = float(ah.max()), float(ah.mean())
+        hrms = float(np.sqrt(np.mean(heading * heading)))
+    return PathDeviation(
+        max=float(d.max()),
+        mean=float(d.mean()),
+        rms=float(np.sqrt(np.mean(d * d))),
+        n=int(d.size),
+        heading_max=hmax,
+        heading_mean=hmean,
+        heading_rms=hrms,
+        distance=d,
+        arc_length=arc,
+        heading_error=heading,
+    )
+
+
+def corner_mask(command_path: np.ndarray, arc_length: np.ndarray, zone: float) -> np.ndarray:
+    """True for samples whose closest path point lies within ±zone (arc length) of a corner."""
+    v = clean_polyline(command_path)
+    s = np.asarray(arc_length, dtype=float)
+    out = np.zeros(s.shape, dtype=bool)
+    for corner in polyline_arclength(v)[1:-1]:
+        out |= np.abs(s - corner) <= zone
+    return out
+
+
+def stations(command_path: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
+    """Station points (m, 2) every ``spacing`` along the path and their unit tangents (m, 2).
+
+    At a vertex the tangent is the bisector of the two legs' directions.
+    """
+    if spacing <= 0:
+        raise MetricError(f"station_spacing must be > 0, got {spacing}")
+    v = clean_polyline(command_path)
+    cum = polyline_arclength(v)
+    s = np.arange(0.0, cum[-1] + 1e-9 * max(cum[-1], 1.0), spacing)
+    seg = np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(v) - 2)
+    d = np.diff(v, axis=0)
+    u = d / np.hypot(*d.T)[:, None]
+    frac = (s - cum[seg]) / (cum[seg + 1] - cum[seg])
+    pts = v[seg] + frac[:, None] * d[seg]
+    tan = u[seg].copy()
+    at_vertex = np.isclose(s, cum[seg], rtol=0, atol=1e-9) & (seg > 0)
+    if at_vertex.any():
+        bis = u[seg[at_vertex] - 1] + u[seg[at_vertex]]
+        norm = np.hypot(*bis.T)
+        ok = norm > 1e-12  # a U-turn keeps the outgoing direction
+        tan[np.flatnonzero(at_vertex)[ok]] = bis[ok] / norm[ok, None]
+    return pts, tan
+
+
+def station_crossings(
+    points: np.ndarray, tangents: np.ndarray, trajectory: np.ndarray
+) -> np.ndarray:
+    """Per station, the crossing (x, y) of the trajectory with the station's normal line.
+
+    Crossings are linearly interpolated between consecutive samples on opposite sides; the
+    one nearest the station point is kept; NaN where the trajectory never crosses.
+    """
+    c = np.asarray(points, dtype=float)
+    t = np.asarray(tangents, dtype=float)
+    p = np.asarray(trajectory, dtype=float)[:, :2]
+    out = np.full((c.shape[0], 2), np.nan)
+    if p.shape[0] < 2:
+        return out
+    px, py = p[:, 0], p[:, 1]
+    dpx, dpy = np.diff(px), np.diff(py)
+    step = max(1, STATION_CELLS // p.shape[0])
+    for lo in range(0, c.shape[0], step):
+        cx, cy = c[lo : lo + step, 0, None], c[lo : lo + step, 1, None]
+        tx, ty = t[lo : lo + step, 0, None], t[lo : lo + step, 1, None]
+        a = (px - cx) * tx + (py - cy) * ty
+        a0, a1 = a[:, :-1], a[:, 1:]
+        cross = (a0 * a1 < 0) | (a0 == 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lam = np.where(cross, a0 / np.where(cross & (a0 != a1), a0 - a1, 1.0), 0.0)
+        qx = px[:-1] + lam * dpx
+        qy = py[:-1] + lam * dpy
+        b = np.where(cross, np.abs((qx - cx) * -ty + (qy - cy) * tx), np.inf)
+        j = np.argmin(b, axis=1)
+        rows = np.arange(b.shape[0])
+        hit = np.isfinite(b[rows, j])
+        out[lo : lo + step][hit] = np.column_stack([qx[rows, j], qy[rows, j]])[hit]
+    return out
+
+
+def _at_rt(points: np.ndarray, crossings: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """AT_p and RT_p for a batch of crossing sets (..., n, m, 2) over stations (m, 2)."""
+    bary = crossings.mean(axis=-3)
+    at = np.hypot(*np.moveaxis(bary - points, -1, 0)).max(axis=-1)
+    l = np.hypot(*np.moveaxis(crossings - bary[..., None, :, :], -1, 0))  # noqa: E741
+    rt = (l.mean(axis=-2) + 3.0 * l.std(axis=-2, ddof=1)).max(axis=-1)
+    return at, rt
+
+
+@dataclass(frozen=True)
+class PathAccuracy:
+    """AT_p / RT_p over trials (m), the stations used, and per-trial contributions."""
+
+    AT_p: float
+    RT_p: float
+    stations: np.ndarray
+    crossings: np.ndarray
+    per_trial_accuracy: np.ndarray
+    per_trial_repeatability: np.ndarray
+
+
+def path_accuracy(
+    command_path: np.ndarray, trajectories: Sequence[np.ndarray], spacing: float
+) -> PathAccuracy:
+    """ISO 9283-style AT_p and RT_p over the stations crossed by every trial (n >= 2)."""
+    if len(trajectories) < 2:
+        raise MetricError(f"path repeatability needs at least 2 trials, got {len(trajectories)}")
+    pts, tan = stations(command_path, spacing)
+    x = np.stack([station_crossings(pts, tan, tr) for tr in trajectories])
+    ok = np.isfinite(x).all(axis=(0, 2))
+    if not ok.any():
+        raise MetricError("no station is crossed by every trial's attained path")
+    pts, x = pts[ok], x[:, ok]
+    at, rt = _at_rt(pts, x)
+    bary = x.mean(axis=0)
+    per_acc = np.hypot(*np.moveaxis(x - pts, -1, 0)).max(axis=1)
+    per_rep = np.hypot(*np.moveaxis(x - bary, -1, 0)).max(axis=1)
+    return PathAccuracy(float(at), float(rt), pts, x, per_acc, per_rep)
+
+
+def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> list[Metric]:
+    """Clause 8 results of one configuration (see docs/metrics.md for names and samples)."""
+    if not pairs:
+        return []
+    trial = pairs[0][0]
+    path = np.array([trial.start[:2], *[p[:2] for p in trial.command_poses]], dtype=float)
+    zone = float(trial.evaluation.get("corner_zone", 0.5 * trial.length_unit))
+    spacing = float(trial.evaluation.get("station_spacing", 0.1 * trial.length_unit))
+    rows: dict[str, list[float]] = {}
+    trajectories = []
+    for _, rec in pairs:
+        gt = np.asarray(rec.ground_truth, dtype=float)
+        if gt.shape[0] == 0:
+            continue
+        trajectories.append(gt[:, 1:3])
+        dev = path_deviation(path, gt[:, 1:4])
+        corner = corner_mask(path, dev.arc_length, zone)
+        parts = {"deviation": np.ones_like(corner), "corner_deviation": corner,
+                 "straight_deviation": ~corner}  # fmt: skip
+        for name, sel in parts.items():
+            d = dev.distance[sel]
+            vals = (d.max(), d.mean(), np.sqrt(np.mean(d * d))) if d.size else (np.nan,) * 3
+            for stat, val in zip(("max", "mean", "rms"), vals, strict=True):
+                rows.setdefault(f"{name}_{stat}", []).append(float(val))
+        for stat, val in (("max", dev.heading_max), ("mean", dev.heading_mean),
+                          ("rms", dev.heading_rms)):  # fmt: skip
+            rows.setdefault(f"heading_deviation_{stat}", []).append(float(val))
+    out: list[Metric | None] = []
+    for name, vals in rows.items():
+        unit = "deg" if name.startswith("heading") else "m"
+        how = "max" if name.endswith("_max") else "mean"
+        out.append(aggregate_metric(vals, how, clause=CLAUSE, configuration=configuration,
+                                    name=name, unit=unit, version=VERSION, better="lower"))  # fmt: skip
+    if len(trajectories) >= 2:
+        try:
+            acc = path_accuracy(path, trajectories, spacing)
+        except MetricError:
+            acc = None
+        if acc is not None:
+            key = f"{CLAUSE}/{configuration}"
+            pts = acc.stations
+
+            def boot(which: int):
+                return lambda batch: _at_rt(pts, batch)[which]
+
+            for which, name, val, samples in ((0, "AT_p", acc.AT_p, acc.per_trial_accuracy),
+                                              (1, "RT_p", acc.RT_p, acc.per_trial_repeatability)):  # fmt: skip
+                out.append(metric(
+                    clause=CLAUSE, configuration=configuration, name=name, value=val, unit="m",
+                    samples=samples, interval=bootstrap_interval(acc.crossings, boot(which),
+                                                                 f"{key}/{name}"),
+                    version=VERSION, better="lower"))  # fmt: skip
+    return keep(out)

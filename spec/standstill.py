@@ -1,0 +1,145 @@
+"""Standstills in a ground-truth trajectory and the attained poses taken there.
+
+ISO 18646-2 clause 5 [default]: the robot is at standstill once its speed has stayed below
+``standstill_speed`` for ``standstill_time``; the attained pose is the mean of the
+measurement over the next ``averaging_time``. Every backend (live or replay) calls
+:func:`attained_poses`, so a replay gives the same attained poses as the live run.
+
+The speed is estimated robustly against measurement noise as the displacement over a
+centred window of :data:`SPEED_WINDOW` s (not raw sample differences, which at 1 kHz turn
+0.1 mm of noise into 0.1 m/s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from isoplan.spec.errors import MetricError
+from isoplan.spec.trial import Trial
+
+SPEED_WINDOW = 0.25
+"""s, width of the centred window of :func:`robust_speed`."""
+DEFAULT_STANDSTILL_TIME = 1.0
+DEFAULT_AVERAGING_TIME = 0.5
+DEFAULT_STANDSTILL_RATIO = 0.01
+"""standstill_speed default = this × the trial's commanded speed."""
+
+
+def _check_ground_truth(ground_truth: np.ndarray) -> np.ndarray:
+    gt = np.asarray(ground_truth, dtype=float)
+    if gt.ndim != 2 or gt.shape[1] < 3:
+        raise MetricError(
+            f"ground truth must have shape (N, 4) rows t, x, y, theta; got {gt.shape}"
+        )
+    if gt.shape[0] and np.any(np.diff(gt[:, 0]) < 0):
+        raise MetricError("ground-truth time stamps must be sorted")
+    return gt
+
+
+def robust_speed(ground_truth: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
+    """Planar speed (m/s) per sample: displacement across a centred window / its duration.
+
+    Near the ends the window is truncated; a sample with no other sample in its window gets 0.
+    """
+    gt = _check_ground_truth(ground_truth)
+    t = gt[:, 0]
+    lo = np.searchsorted(t, t - window / 2, side="left")
+    hi = np.searchsorted(t, t + window / 2, side="right") - 1
+    dt = t[hi] - t[lo]
+    disp = np.hypot(gt[hi, 1] - gt[lo, 1], gt[hi, 2] - gt[lo, 2])
+    return np.divide(disp, dt, out=np.zeros_like(disp), where=dt > 0)
+
+
+def standstill_intervals(
+    ground_truth: np.ndarray,
+    speed_threshold: float,
+    min_duration: float,
+    *,
+    window: float = SPEED_WINDOW,
+) -> np.ndarray:
+    """Maximal time intervals (K, 2) ``[t_start, t_end]`` of speed below the threshold.
+
+    Only intervals lasting at least ``min_duration`` s are returned, in time order. The
+    replay backend uses this to split a continuous recording into trials.
+    """
+    gt = _check_ground_truth(ground_truth)
+    if speed_threshold <= 0 or min_duration < 0:
+        raise MetricError("standstill needs speed_threshold > 0 and min_duration >= 0")
+    if gt.shape[0] == 0:
+        return np.empty((0, 2))
+    slow = robust_speed(gt, window) < speed_threshold
+    edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
+    first = np.flatnonzero(edges == 1)
+    last = np.flatnonzero(edges == -1) - 1
+    t = gt[:, 0]
+    iv = np.column_stack([t[first], t[last]])
+    return iv[(iv[:, 1] - iv[:, 0]) >= min_duration] if iv.size else np.empty((0, 2))
+
+
+def _parameters(trial: Trial) -> tuple[float, float, float]:
+    ev = trial.evaluation
+    speed = float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed))
+    if speed <= 0:
+        raise MetricError(f"trial {trial.trial_id}: standstill_speed must be > 0 (got {speed})")
+    return (
+        speed,
+        float(ev.get("standstill_time", DEFAULT_STANDSTILL_TIME)),
+        float(ev.get("averaging_time", DEFAULT_AVERAGING_TIME)),
+    )
+
+
+def capture_radius(trial: Trial) -> float:
+    """How close a standstill must be to a goal to count as the standstill at that goal."""
+    return trial.goal_tolerance if trial.goal_tolerance > 0 else 0.5 * trial.length_unit
+
+
+def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
+    """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3).
+
+    Standstills are matched to the stopping goals in order: goal i takes the first unused
+    standstill (after the robot has left its start) whose mean position lies within
+    :func:`capture_radius` of goal i. For every measured goal the attained pose is the mean
+    of the samples in ``[t_s + standstill_time, t_s + standstill_time + averaging_time]``
+    (t_s: start of the standstill); the orientation is the command heading plus the mean of
+    the wrapped differences to it, recast into (-180, 180]. Rows are NaN where the goal is
+    not measured or no standstill was found there.
+    """
+    from isoplan.spec.metrics.common import recast_deg
+
+    gt = _check_ground_truth(ground_truth)
+    goals = np.asarray(trial.command_poses, dtype=float).reshape(-1, 3)
+    out = np.full((goals.shape[0], 3), np.nan)
+    if gt.shape[0] == 0 or goals.shape[0] == 0:
+        return out
+    speed, hold, average = _parameters(trial)
+    intervals = standstill_intervals(gt, speed, hold)
+    t, xy = gt[:, 0], gt[:, 1:3]
+    radius = capture_radius(trial)
+    away = np.hypot(*(xy - xy[0]).T) > radius
+    left_at = t[np.argmax(away)] if away.any() else np.inf
+    if intervals.size:
+        lo = np.searchsorted(t, intervals[:, 0], side="left")
+        hi = np.searchsorted(t, intervals[:, 1], side="right")
+        csum = np.vstack([np.zeros(2), np.cumsum(xy, axis=0)])
+        centres = (csum[hi] - csum[lo]) / (hi - lo)[:, None]
+    else:
+        centres = np.empty((0, 2))
+    cursor = 0
+    for i, goal in enumerate(goals):
+        if not (trial.stops[i] or trial.measured[i]):
+            continue
+        near = np.hypot(*(centres[cursor:] - goal[:2]).T) <= radius
+        near &= intervals[cursor:, 0] >= left_at
+        if not near.any():
+            continue
+        k = cursor + int(np.argmax(near))
+        cursor = k + 1
+        if not trial.measured[i]:
+            continue
+        start = intervals[k, 0] + hold
+        sel = (t >= start) & (t <= start + average)
+        if not sel.any():
+            continue
+        z = recast_deg(gt[sel, 3] - goal[2])
+        out[i, :2] = xy[sel].mean(axis=0)
+        out[i, 2] = recast_deg(goal[2] + z.mean())
+    return out
