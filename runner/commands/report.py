@@ -1,0 +1,23 @@
+"""``isoplan report RUN``: write the ISO-style test report of a run (docs/report.md).
+
+RUN is a run id in the store (or a unique prefix, or ``last``), or a path to a report.json
+(to redraw a report another lab sent). Writes report.html, report.json, junit.xml and one
+CSV per clause into ``--out`` (default ``report-<run id>``) and prints the paths.
+"""
+
+from __future__ import annotations
+
+import click
+from isoplan.runner.report import load_report, write_report
+from isoplan.runner.store import DEFAULT_STORE
+
+
+@click.command(name="report")
+@click.argument("run")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False), default=None, help="Output directory [default: report-<run id>].")  # fmt: skip
+@click.option("--store", "store_path", default=DEFAULT_STORE, show_default=True, help="The result store.")  # fmt: skip
+def command(run: str, out_dir: str | None, store_path: str) -> None:
+    """Write the test report of RUN (run id, unique prefix, 'last', or a report.json)."""
+    report = load_report(run, store_path)
+    for path in write_report(report, out_dir or f"report-{report.provenance.run_id}"):
+        click.echo(str(path))

@@ -1,0 +1,274 @@
+"""The compiler: Plan -> Schedule of Trials (docs/architecture.md, "Contracts").
+
+Passes, in order:
+
+1. resolve per clause: L_U (4.5), commanded speed, loads and trials, recording every value
+   that fell back to a [default] (``defaults_used``);
+2. expand each clause section into configurations (sweeps: cross product of the axes, or
+   the explicit ``configurations``, minus ``exclude``), via the clause modules;
+3. repeat each configuration ``trials`` times; ``trial_id`` = 16 hex digits of sha256 of
+   the clause, the resolved configuration (canonical JSON) and the repetition index, so
+   it depends neither on key order nor on the clock; ``seed`` = the first 8 bytes of
+   sha256(plan seed, trial_id) as an integer < 2**63;
+4. order the trials by the plan's order policy, clause by clause in the order of the
+   standard:
+   - ``grouped``: all repetitions of a configuration in a row, configurations sorted by
+     load, then by the clause's stage (clause 9: passage type, widest first), then in
+     declaration order (fewest physical set-up changes);
+   - ``interleaved``: round-robin across the configurations of a stage (spreads drift);
+   - ``random``: shuffled within a stage with a generator seeded by the plan seed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import random
+from dataclasses import dataclass
+from typing import Any
+
+from isoplan.spec.clauses import CLAUSES
+from isoplan.spec.clauses.base import TestSection, is_project_default, iter_fields
+from isoplan.spec.clauses.context import Configuration, Context
+from isoplan.spec.errors import Issue, PlanError
+from isoplan.spec.geometry import path_length
+from isoplan.spec.plan import Plan
+from isoplan.spec.trial import Trial
+
+SEED_BITS = 63
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """The compiled plan: trials in execution order plus provenance."""
+
+    plan_hash: str
+    """sha256 hex of ``plan_json``."""
+    plan_json: str
+    """The canonical resolved plan (sorted keys): independent of YAML key order."""
+    trials: tuple[Trial, ...]
+    defaults_used: tuple[str, ...]
+    """Dotted plan paths of every field that took a project [default] value."""
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-compatible dict: plan hash, resolved plan, defaults used, trials."""
+        return {
+            "plan_hash": self.plan_hash,
+            "plan": json.loads(self.plan_json),
+            "defaults_used": list(self.defaults_used),
+            "trials": [t.to_json() for t in self.trials],
+        }
+
+    def by_clause(self) -> dict[str, list[Trial]]:
+        out: dict[str, list[Trial]] = {}
+        for t in self.trials:
+            out.setdefault(t.clause, []).append(t)
+        return out
+
+
+def canonical(value: Any) -> str:
+    """Canonical JSON: sorted keys, no whitespace, floats as Python writes them."""
+    return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def trial_id(clause: str, configuration_json: str, repetition: int) -> str:
+    """Stable id of a trial: sha256 of clause, canonical configuration and repetition."""
+    digest = hashlib.sha256(f"{clause}\n{configuration_json}\n{repetition}".encode())
+    return digest.hexdigest()[:16]
+
+
+def trial_seed(plan_seed: int, tid: str) -> int:
+    """Per-trial seed derived from the plan seed and the trial id (< 2**63)."""
+    digest = hashlib.sha256(f"{plan_seed}:{tid}".encode()).digest()
+    return int.from_bytes(digest[:8], "big") >> (64 - SEED_BITS)
+
+
+def compile_plan(plan: Plan) -> Schedule:
+    """Expand a validated plan into its schedule.
+
+    Raises:
+        PlanError: a combination refers to something the section does not define.
+    """
+    plan_json = plan.canonical_json()
+    defaults_used: list[str] = _defaults_used(plan)
+    trials: list[Trial] = []
+    issues: list[Issue] = []
+    for name, section in plan.sections():
+        module = CLAUSES[name]
+        ctx = _context(plan, name, section)
+        loads, loads_default = _loads(plan, section)
+        n, trials_default = _trials(plan, section)
+        if loads_default:
+            defaults_used.append(f"tests.{name}.loads")
+        if trials_default:
+            defaults_used.append(f"tests.{name}.trials")
+        configurations: list[Configuration] = []
+        for combo in section.combinations(loads):
+            try:
+                configurations.append(module.configure(section, ctx, combo))
+            except ValueError as exc:
+                issues.append(Issue(str(exc), field=f"tests.{name}"))
+        if not configurations and not issues:
+            issues.append(Issue("no configurations left after exclude", field=f"tests.{name}"))
+        trials += _order(plan, name, ctx, configurations, n, len(trials), loads)
+    if issues:
+        raise PlanError(issues)
+    return Schedule(
+        plan_hash=hashlib.sha256(plan_json.encode()).hexdigest(),
+        plan_json=plan_json,
+        trials=tuple(trials),
+        defaults_used=tuple(sorted(set(defaults_used))),
+    )
+
+
+def _context(plan: Plan, name: str, section: TestSection) -> Context:
+    robot = plan.robot
+    setting = section.speed if section.speed is not None else plan.defaults.speed
+    if setting == "rated":
+        speed, label = robot.rated_speed, "rated"
+    else:
+        speed, label = float(setting), f"{float(setting):g} m/s"
+    return Context(
+        clause=name,
+        lu=plan.length_unit_of(name),
+        lu_reason=plan.length_unit_reason(name),
+        speed=speed,
+        speed_label=label,
+        rated_load=robot.rated_load,
+        robot_width=robot.width,
+        robot_length=robot.length,
+        robot_height=robot.height,
+    )
+
+
+def _loads(plan: Plan, section: TestSection) -> tuple[tuple[str, ...], bool]:
+    if section.loads is not None:
+        return tuple(section.loads), False
+    if plan.defaults.loads is not None:
+        return tuple(plan.defaults.loads), False
+    return tuple(section.default_loads), True
+
+
+def _trials(plan: Plan, section: TestSection) -> tuple[int, bool]:
+    if section.trials is not None:
+        return section.trials, False
+    if plan.defaults.trials is not None:
+        return plan.defaults.trials, False
+    return section.default_trials, True
+
+
+def resolved_trials(plan: Plan, clause: str) -> int:
+    """Trials per configuration of a clause after defaults (used by the validator)."""
+    return _trials(plan, getattr(plan.tests, clause))[0]
+
+
+def resolved_loads(plan: Plan, clause: str) -> tuple[str, ...]:
+    """Loads of a clause after defaults (used by the validator)."""
+    return _loads(plan, getattr(plan.tests, clause))[0]
+
+
+def resolved_speed(plan: Plan, clause: str) -> float:
+    """Commanded speed of a clause in m/s after defaults (used by the validator)."""
+    section = getattr(plan.tests, clause)
+    return _context(plan, clause, section).speed
+
+
+def _defaults_used(plan: Plan) -> list[str]:
+    out: list[str] = []
+    for path, owner, name in iter_fields(plan):
+        if name not in owner.model_fields_set and is_project_default(type(owner), name):
+            out.append(path)
+    return out
+
+
+def _order(
+    plan: Plan,
+    clause: str,
+    ctx: Context,
+    configurations: list[Configuration],
+    n: int,
+    offset: int,
+    loads: tuple[str, ...],
+) -> list[Trial]:
+    policy = plan.defaults.order
+    load_rank = {load: i for i, load in enumerate(loads)}
+    indexed = list(enumerate(configurations))
+    if policy == "grouped":
+        indexed.sort(key=lambda ic: (load_rank.get(ic[1].load, 0), ic[1].stage, ic[0]))
+        plan_seq = [(c, r) for _, c in indexed for r in range(n)]
+    else:
+        stages: dict[tuple[Any, ...], list[Configuration]] = {}
+        for _, c in sorted(indexed, key=lambda ic: (ic[1].stage, ic[0])):
+            stages.setdefault(c.stage, []).append(c)
+        plan_seq = []
+        rng = random.Random(f"{plan.defaults.seed}:{clause}")
+        for configs in stages.values():
+            seq = [(c, r) for r in range(n) for c in configs]
+            if policy == "random":
+                rng.shuffle(seq)
+            plan_seq += seq
+    factories = {id(c): _TrialFactory(plan, clause, ctx, c) for c in configurations}
+    return [factories[id(c)].make(r, offset + i) for i, (c, r) in enumerate(plan_seq)]
+
+
+class _TrialFactory:
+    """Builds the trials of one configuration, sharing everything but id, seed and order."""
+
+    def __init__(self, plan: Plan, clause: str, ctx: Context, config: Configuration):
+        self.plan_seed = plan.defaults.seed
+        self.clause = clause
+        self.config = config
+        self.params = json.loads(canonical(dict(config.params)))
+        self.params_json = canonical(self.params)
+        self.footprint = (ctx.robot_length, ctx.robot_width)
+        self.lu = ctx.lu
+        self.speed = ctx.speed
+
+    def make(self, repetition: int, order: int) -> Trial:
+        c = self.config
+        tid = trial_id(self.clause, self.params_json, repetition)
+        return Trial(
+            trial_id=tid,
+            clause=self.clause,  # type: ignore[arg-type]
+            configuration_key=c.key,
+            configuration=self.params,
+            repetition=repetition,
+            seed=trial_seed(self.plan_seed, tid),
+            order=order,
+            length_unit=self.lu,
+            load=c.load,
+            load_kg=c.load_kg,
+            speed=self.speed,
+            footprint=self.footprint,
+            start=c.start,
+            command_poses=c.command_poses,
+            stops=c.stops,
+            measured=c.measured,
+            pass_through_radius=c.pass_through_radius,
+            goal_tolerance=c.goal_tolerance,
+            time_limit=c.time_limit,
+            objects=c.objects,
+            features=c.features,
+            area=c.area,
+            evaluation=c.evaluation,
+            setup_steps=c.setup_steps,
+        )
+
+
+def estimated_seconds(trial: Trial) -> float:
+    """Rough robot time of a trial: travel at the commanded speed plus 1.5 s per stop."""
+    travel = path_length(trial.start, trial.command_poses) / max(trial.speed, 1e-6)
+    return travel + 1.5 * sum(trial.stops)
+
+
+__all__ = [
+    "Schedule",
+    "canonical",
+    "compile_plan",
+    "estimated_seconds",
+    "resolved_loads",
+    "resolved_speed",
+    "resolved_trials",
+    "trial_id",
+    "trial_seed",
+]
