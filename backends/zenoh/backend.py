@@ -202,7 +202,7 @@ class ZenohBackend(Backend):
         """Run one trial (ISO 18646-2 clauses 5-10, procedure) and return the observations."""
         if self._session is None:
             self.open()
-        run = _TrialRun(self, trial, time.monotonic() + deadline)
+        run = _TrialRun(self, trial, time.monotonic() + max(deadline - 0.5, 0.9 * deadline))
         return run.execute()
 
 

@@ -87,11 +87,16 @@ class KeyScheme:
     domain_id: int = 0
     ros_distro: str = "jazzy"
 
+    def __post_init__(self) -> None:
+        if self.convention not in ("ros2dds", "rmw_zenoh"):
+            raise ValueError(f"unknown key convention {self.convention!r}")
+        object.__setattr__(self, "namespace", strip_slashes(self.namespace))
+
     @classmethod
     def from_profile(cls, profile: LabProfile) -> KeyScheme:
         return cls(
             convention=profile.convention,
-            namespace=strip_slashes(profile.namespace),
+            namespace=profile.namespace,
             domain_id=profile.domain_id,
             ros_distro=profile.ros_distro,
         )

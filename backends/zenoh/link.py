@@ -34,7 +34,9 @@ TLS_KEYS = (
 def _endpoints(value: Any, what: str) -> tuple[str, ...]:
     if value is None:
         return ()
-    items = [value] if isinstance(value, str) else list(value)
+    if isinstance(value, str):  # one endpoint, or several joined by commas (-o connect=A,B)
+        value = [v.strip() for v in value.split(",") if v.strip()]
+    items = list(value)
     for item in items:
         if not isinstance(item, str) or "/" not in item:
             raise UsageError(f"{what}: a Zenoh endpoint looks like tcp/HOST:PORT, got {item!r}")
@@ -68,6 +70,9 @@ class LinkSettings:
         if not connect and not listen:
             connect = (DEFAULT_ENDPOINT,)
         tls = dict(settings.get("tls") or {})
+        tls.update(
+            {k.split(".", 1)[1]: v for k, v in settings.items() if k.startswith("tls.")}
+        )  # -o tls.root_ca_certificate=ca.pem
         unknown = sorted(set(tls) - set(TLS_KEYS))
         if unknown:
             raise UsageError(f"unknown TLS setting(s) {unknown}; known: {', '.join(TLS_KEYS)}")

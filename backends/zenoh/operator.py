@@ -29,7 +29,10 @@ class Operator:
 
     def __init__(self, settings: Mapping[str, Any]) -> None:
         self._prompt: Prompt | None = settings.get("prompt")
-        self._yes = bool(settings.get("yes", False))
+        yes = settings.get("yes", False)
+        self._yes = (
+            yes.strip().lower() in ("1", "true", "yes") if isinstance(yes, str) else bool(yes)
+        )
 
     def confirm(self, step: str) -> str:
         """Ask for ``step``; return how it was confirmed (``confirmed``/``auto-confirmed``)."""

@@ -1,0 +1,139 @@
+"""``isoplan sim-robot``: serve the simulated robot over Zenoh, as a real robot appears.
+
+Labs rehearse a campaign against it and CI tests the zenoh backend end to end::
+
+    isoplan sim-robot --listen tcp/127.0.0.1:7447 [--convention ros2dds|rmw_zenoh] [--plan PLAN]
+    isoplan run PLAN --backend zenoh --connect tcp/127.0.0.1:7447 --yes
+
+See docs/zenoh.md (topics, the emulated operator channel ``isoplan/trial``, faults).
+"""
+
+from __future__ import annotations
+
+import importlib
+import signal
+import threading
+from typing import Any
+
+import click
+from isoplan.spec.errors import UsageError
+
+
+def _factory(spec: str | None) -> Any:
+    """The robot-model factory: drake's LiveRobot, or ``module:callable``."""
+    from isoplan.backends.zenoh.simrobot import drake_factory
+
+    if spec is None:
+        return drake_factory
+    module, sep, name = spec.partition(":")
+    if not sep:
+        raise UsageError(f"--model expects module:callable, got {spec!r}")
+    try:
+        return getattr(importlib.import_module(module), name)
+    except (ImportError, AttributeError) as exc:
+        raise UsageError(f"--model {spec}: {exc}") from exc
+
+
+def _profile(path: str | None, plan: Any, convention: str | None, namespace: str | None) -> Any:
+    from isoplan.spec.lab_profile import LabProfile, load_lab_profile
+
+    if path:
+        profile = load_lab_profile(path)
+    elif plan is not None and getattr(plan, "zenoh", None) is not None:
+        section = plan.zenoh
+        profile = section if isinstance(section, LabProfile) else LabProfile.model_validate(section)
+    else:
+        profile = LabProfile()
+    update: dict[str, Any] = {}
+    if convention:
+        update["convention"] = convention
+    if namespace is not None:
+        update["namespace"] = namespace
+    return profile.model_copy(update=update) if update else profile
+
+
+@click.command(name="sim-robot")
+@click.option("--listen", multiple=True, metavar="ENDPOINT", help="Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable).")  # fmt: skip
+@click.option("--connect", multiple=True, metavar="ENDPOINT", help="Router or peer to connect to (repeatable).")  # fmt: skip
+@click.option("--mode", type=click.Choice(["peer", "client", "router"]), default="peer", show_default=True, help="Zenoh session mode.")  # fmt: skip
+@click.option("--convention", type=click.Choice(["ros2dds", "rmw_zenoh"]), help="Key convention [profile: ros2dds].")  # fmt: skip
+@click.option("--namespace", help="Bridge or ROS namespace [profile].")
+@click.option("--profile", "profile_path", metavar="FILE", help="Lab profile YAML (topics, frames).")  # fmt: skip
+@click.option("--plan", "plan_path", metavar="PLAN", help="Plan whose robot and zenoh section to simulate.")  # fmt: skip
+@click.option("--speed", type=click.FloatRange(min=0.01), default=1.0, show_default=True, help="Simulated seconds per wall-clock second.")  # fmt: skip
+@click.option("--rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True, help="Motion-capture rate, Hz.")  # fmt: skip
+@click.option("--noise-mm", type=click.FloatRange(min=0.0), default=0.5, show_default=True, help="Motion-capture position noise (1 sigma), mm.")  # fmt: skip
+@click.option("--noise-deg", type=click.FloatRange(min=0.0), default=0.05, show_default=True, help="Motion-capture heading noise (1 sigma), deg.")  # fmt: skip
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the measurement noise.")  # fmt: skip
+@click.option("--model", metavar="MODULE:CALLABLE", help="Robot model factory(plan, trial, seed) [drake LiveRobot].")  # fmt: skip
+@click.option("--duration", type=click.FloatRange(min=0.0), help="Exit after this many wall-clock seconds.")  # fmt: skip
+def command(
+    listen: tuple[str, ...],
+    connect: tuple[str, ...],
+    mode: str,
+    convention: str | None,
+    namespace: str | None,
+    profile_path: str | None,
+    plan_path: str | None,
+    speed: float,
+    rate: float,
+    noise_mm: float,
+    noise_deg: float,
+    seed: int,
+    model: str | None,
+    duration: float | None,
+) -> int:
+    """Serve the simulated robot over Zenoh, as a real robot would appear."""
+    from isoplan.backends.zenoh.link import LinkSettings
+    from isoplan.backends.zenoh.simrobot import SimRobotServer, SimSettings
+
+    if not listen and not connect:
+        listen = ("tcp/127.0.0.1:7447",)
+    plan = None
+    if plan_path:
+        from isoplan.spec.plan import load_plan
+
+        plan = load_plan(plan_path)
+    profile = _profile(profile_path, plan, convention, namespace)
+    link = LinkSettings.from_settings({"listen": list(listen), "connect": list(connect), "mode": mode})  # fmt: skip
+    conditions = _conditions(plan)
+    sim = SimSettings(
+        speed_factor=speed,
+        rate_hz=rate,
+        noise_m=noise_mm / 1000.0,
+        noise_deg=noise_deg,
+        conditions=conditions,
+        seed=seed,
+    )
+    server = SimRobotServer(link, profile, plan=plan, factory=_factory(model), settings=sim)
+    server.start()
+    click.echo(
+        f"sim-robot: {profile.convention} keys on {link.describe()}, goals on "
+        f"{server.keys.subscribe_key(profile.topics.goal, 'geometry_msgs/msg/PoseStamped')}, "
+        f"speed x{speed:g}",
+        err=True,
+    )
+    done = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: done.set())
+    try:
+        done.wait(duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.stop()
+    return 0
+
+
+def _conditions(plan: Any) -> dict[str, float]:
+    """The plan's declared conditions, published on the sensor topics (temperature...)."""
+    cond = getattr(plan, "conditions", None)
+    out: dict[str, float] = {}
+    for attr, key in (
+        ("temperature", "temperature_degC"),
+        ("humidity", "humidity_pct"),
+        ("illumination", "illuminance_lx"),
+    ):
+        value = getattr(cond, attr, None)
+        if isinstance(value, (int, float)):
+            out[key] = float(value)
+    return out

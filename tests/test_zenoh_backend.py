@@ -1,0 +1,192 @@
+"""The zenoh backend end to end on 127.0.0.1: a router-mode session, ``isoplan sim-robot``'s
+server (with the tests' kinematic robot) and the backend, in both key conventions."""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+from collections.abc import Iterator
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from isoplan.backends.base import BackendOptions
+from isoplan.backends.zenoh import ZenohBackend
+from isoplan.backends.zenoh.keys import FAULT_CHANNEL, KeyScheme
+from isoplan.backends.zenoh.link import LinkSettings, open_session
+from isoplan.backends.zenoh.simrobot import SimRobotServer, SimSettings
+from isoplan.spec.errors import BackendProtocolError, TrialAborted
+from isoplan.spec.lab_profile import LabProfile, Timeouts
+from isoplan.spec.trial import Solid, Trial
+from test_zenoh_emulator import CLEARANCE, KinematicRobot, factory, pose_trial
+
+pytestmark = pytest.mark.zenoh
+SPEED = 6.0
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+@pytest.fixture
+def router() -> Iterator[str]:
+    endpoint = free_endpoint()
+    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
+    yield endpoint
+    session.close()
+
+
+def profile(convention: str, **kw: object) -> LabProfile:
+    return LabProfile(convention=convention, timeouts=Timeouts(reconnect=3.0, stall=2.0), **kw)
+
+
+def serve(endpoint: str, prof: LabProfile, fac=factory) -> SimRobotServer:
+    link = LinkSettings(connect=(endpoint,), mode="peer")
+    return SimRobotServer(link, prof, factory=fac, settings=SimSettings(speed_factor=SPEED)).start()
+
+
+def backend(endpoint: str, prof: LabProfile, **settings: object) -> ZenohBackend:
+    return ZenohBackend(
+        BackendOptions(plan=None, settings={"connect": [endpoint], "profile": prof, **settings})
+    )
+
+
+@pytest.mark.parametrize("convention", ["ros2dds", "rmw_zenoh"])
+def test_pose_trial_through_a_router(router: str, convention: str) -> None:
+    prof = profile(convention)
+    server = serve(router, prof)
+    try:
+        with backend(router, prof) as be:
+            record = be.execute(pose_trial(), deadline=30)
+            again = be.execute(pose_trial("pose-2"), deadline=30)
+    finally:
+        server.stop()
+    assert record.termination == "goal_reached" == again.termination
+    assert record.attained == pytest.approx(np.array([[2.0, 0.0, 0.0]]), abs=0.01)
+    gt = record.ground_truth
+    assert gt[0, 1:3] == pytest.approx([0.0, 0.0], abs=0.005)
+    assert record.extras["ground_truth_rate_hz"] == pytest.approx(100.0, rel=0.05)
+    assert record.odometry is not None and record.odometry.shape[1] == 4
+    assert [e.kind for e in record.events] == ["goal_reached"]
+    if convention == "rmw_zenoh":
+        assert record.extras["ground_truth_lost"] == 0
+        assert "PoseStamped_" in record.extras["ground_truth_key"]
+
+
+def test_obstacle_detection_trial_stops_in_front_of_the_object(router: str) -> None:
+    prof = profile("ros2dds")
+    o1 = Solid("O1", "obstacle", "cylinder", 1.5, 0.0, 0.0, 0.07, 0.07, 0.0, 0.4)
+    trial = replace(pose_trial("od-1"), clause="obstacle_detection", objects=(o1,))
+    server = serve(router, prof)
+    try:
+        with backend(router, prof) as be:
+            record = be.execute(trial, deadline=30)
+    finally:
+        server.stop()
+    assert record.termination == "stopped"
+    assert [e.kind for e in record.events] == ["stopped"]
+    front = record.ground_truth[-1, 1] + trial.footprint[0] / 2
+    assert front == pytest.approx(1.5 - 0.035 - CLEARANCE, abs=0.02)
+
+
+def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
+    prof = profile("ros2dds")
+    trial = replace(
+        pose_trial("path-1"),
+        clause="path_deviation",
+        command_poses=((1.5, 0.0, 0.0), (1.5, 1.0, 90.0)),
+        stops=(False, True),
+        measured=(False, True),
+        pass_through_radius=0.3,
+    )
+    server = serve(router, prof)
+    try:
+        with backend(router, prof) as be:
+            record = be.execute(trial, deadline=30)
+    finally:
+        server.stop()
+    assert record.termination == "goal_reached"
+    reached = [e for e in record.events if e.kind == "goal_reached"]
+    assert [e.detail for e in reached] == ["0", "1"]
+    assert np.isnan(record.attained[0]).all()
+    assert record.attained[1] == pytest.approx([1.5, 1.0, 90.0], abs=0.02)
+    assert server.goals_received == 2
+
+
+class _Misplaced(KinematicRobot):
+    """The world's robot stands 0.4 m behind P0, as after an imperfect return."""
+
+    def __init__(self, plan: object, trial: Trial, seed: int) -> None:
+        super().__init__(plan, trial, seed)
+        self.x -= 0.4
+
+
+def test_robot_is_driven_back_to_p0_before_the_trial(router: str) -> None:
+    prof = profile("ros2dds")
+    server = serve(router, prof, _Misplaced)
+    try:
+        with backend(router, prof) as be:
+            record = be.execute(pose_trial(), deadline=30)
+    finally:
+        server.stop()
+    assert server.goals_received == 2  # P0, then P1
+    assert record.ground_truth[0, 1] == pytest.approx(0.0, abs=0.05)
+    assert record.attained[0, 0] == pytest.approx(2.0, abs=0.01)
+
+
+def test_operator_return_is_prompted_and_refused_placement_aborts(router: str) -> None:
+    prof = profile("ros2dds").model_copy(update={"return_mode": "operator"})
+    asked: list[str] = []
+    server = serve(router, prof, _Misplaced)
+    try:
+        with (
+            backend(router, prof, prompt=lambda s: asked.append(s) or True) as be,
+            pytest.raises(TrialAborted, match="not at P0 after the operator"),
+        ):
+            be.execute(pose_trial(), deadline=30)
+    finally:
+        server.stop()
+    assert len(asked) == 1 and "place the robot at P0" in asked[0]
+
+
+def _fault(endpoint: str, prof: LabProfile, fault: dict) -> None:
+    session = open_session(LinkSettings(connect=(endpoint,), mode="client"))
+    session.put(KeyScheme.from_profile(prof).isoplan_key(FAULT_CHANNEL), json.dumps(fault))
+    time.sleep(0.1)
+    session.close()
+
+
+def _run_with_fault(router: str, prof: LabProfile, fault: dict, exc: type) -> tuple:
+    """Start a slow trial, inject the fault mid-trial, then run a clean trial."""
+    server = serve(router, prof)
+    try:
+        with backend(router, prof) as be:
+            import threading
+
+            timer = threading.Timer(0.4, _fault, (router, prof, fault))
+            timer.start()
+            with pytest.raises(exc) as info:
+                be.execute(pose_trial(speed=0.5, length=3.0), deadline=30)
+            timer.join()
+            after = be.execute(pose_trial("after"), deadline=30)
+    finally:
+        server.stop()
+    return info.value, after
+
+
+def test_motion_capture_silent_for_2_s_aborts_the_trial_and_the_run_continues(router: str) -> None:
+    err, after = _run_with_fault(router, profile("rmw_zenoh"), {"mocap_silence": 2.0}, TrialAborted)
+    assert "ground truth (vrpn_mocap/robot/pose) silent" in str(err)
+    assert err.record.ground_truth.shape[0] > 10  # what was measured is kept
+    assert after.termination == "goal_reached"
+
+
+def test_malformed_payload_names_topic_and_key(router: str) -> None:
+    err, after = _run_with_fault(
+        router, profile("ros2dds"), {"malformed": "ground_truth"}, BackendProtocolError
+    )
+    assert "topic vrpn_mocap/robot/pose (key vrpn_mocap/robot/pose)" in str(err)
+    assert after.termination == "goal_reached"
