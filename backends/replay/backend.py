@@ -1,0 +1,120 @@
+"""``ReplayBackend``: recompute results from recorded logs (docs/replay.md).
+
+``open()`` reads the log given as ``settings["log"]`` once and segments it into the plan's
+trials: by isoplan's trial markers when the bag has them, by a manifest when the log is a
+``.yaml`` file, otherwise automatically by standstills (which needs the schedule:
+``settings["schedule"]``, else the plan is compiled). ``execute(trial)`` only slices and
+returns; a trial the log does not hold raises ``TrialAborted`` (infrastructure error).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import ClassVar
+
+from isoplan.backends.base import Backend, BackendOptions, Capability
+from isoplan.backends.logs import Recording, read_log
+from isoplan.backends.logs.bag import is_bag
+from isoplan.backends.replay.markers import marker_segments
+from isoplan.backends.replay.record import build_record
+from isoplan.backends.replay.segment import Segment, Segmentation
+from isoplan.backends.replay.source import bag_topics, resolve_profile
+from isoplan.spec.errors import BackendUnavailable, TrialAborted
+from isoplan.spec.trial import Trial, TrialRecord
+
+
+class ReplayBackend(Backend):
+    """Replays ROS 2 bags (MCAP, sqlite3) and TUM/CSV trajectories as trial records."""
+
+    name: ClassVar[str] = "replay"
+    version: ClassVar[str] = "0.1.0"
+    capabilities: ClassVar[frozenset[Capability]] = frozenset(Capability) - {Capability.CONDITIONS}
+    """Every clause and observation a log can carry; what a given log lacks is reported per
+    trial (e.g. a mapping trial without a map is an infrastructure error)."""
+    parallel: ClassVar[bool] = False
+    operator: ClassVar[bool] = False
+
+    def __init__(self, options: BackendOptions) -> None:
+        super().__init__(options)
+        self.profile = resolve_profile(options)
+        self.segments: Segmentation = {}
+        self.split: list[str] = []
+        self._cache: dict[Path, Recording] = {}
+
+    def load(self, path: Path) -> Recording:
+        """Read (once) and clean one log file or bag."""
+        key = path.resolve()
+        if key not in self._cache:
+            self._cache[key] = read_log(key, bag_topics(self.profile))
+        return self._cache[key]
+
+    def open(self) -> None:
+        """Read and segment the log. Raises ``BackendUnavailable`` / ``PlanError`` / ``BackendError``."""
+        given = self.options.settings.get("log")
+        if not given:
+            raise BackendUnavailable("the replay backend needs a log: isoplan run PLAN --backend replay --log PATH")  # fmt: skip
+        path = Path(str(given)).expanduser()
+        if not path.exists():
+            raise BackendUnavailable(f"log {path} does not exist")
+        from isoplan.backends.replay.manifest import is_manifest, manifest_segments
+
+        if is_manifest(path):
+            schedule = self._schedule(required=False)
+            known = {t.trial_id for t in schedule} if schedule is not None else None
+            self.segments = manifest_segments(path, self.load, known)
+            return
+        recordings = [self.load(p) for p in _logs_in(path)]
+        marked = [r for r in recordings if r.isoplan_bag]
+        if marked:
+            self.segments = marker_segments(marked)
+            return
+        if len(recordings) != 1:
+            raise BackendUnavailable(
+                f"{path} holds {len(recordings)} logs without isoplan trial markers; "
+                "give one continuous recording or a manifest (--log manifest.yaml)"
+            )
+        from isoplan.backends.replay.auto import auto_segments
+
+        self.segments, self.split = auto_segments(recordings[0], self._schedule(required=True), self.profile.start_tolerance)  # fmt: skip
+        print("\n".join(self.split), file=sys.stderr)
+
+    def _schedule(self, *, required: bool) -> Sequence[Trial] | None:
+        trials = self.options.settings.get("schedule")
+        if trials is None:
+            try:
+                from isoplan.spec.compiler import compile_plan
+
+                compiled = compile_plan(self.options.plan)
+                trials = getattr(compiled, "trials", compiled)
+            except Exception as exc:
+                if required:
+                    raise BackendUnavailable(f"automatic segmentation needs the plan's schedule: {exc}") from exc  # fmt: skip
+                return None
+        trials = sorted(trials, key=lambda t: t.order)
+        if required and not trials:
+            raise BackendUnavailable("automatic segmentation needs a non-empty schedule")
+        return trials
+
+    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+        """The record of ``trial`` from its segment; ``TrialAborted`` if the log lacks it."""
+        seg = self.segments.get(trial.trial_id)
+        if seg is None:
+            raise TrialAborted(f"trial {trial.trial_id} is not in the log {self.options.settings.get('log')}")  # fmt: skip
+        if not isinstance(seg, Segment):
+            raise TrialAborted(f"trial {trial.trial_id}: {seg}")
+        return build_record(trial, seg, self.profile)
+
+    def close(self) -> None:
+        self._cache.clear()
+
+
+def _logs_in(path: Path) -> list[Path]:
+    """The log itself, or every bag / .mcap / .db3 / .txt / .tum / .csv in a directory."""
+    if not path.is_dir() or is_bag(path):
+        return [path]
+    found = sorted(p for p in path.iterdir() if is_bag(p) or p.suffix.lower() in {".txt", ".tum", ".csv"})  # fmt: skip
+    if not found:
+        raise BackendUnavailable(f"{path}: no bag, .mcap, .db3, TUM or CSV file in this directory")
+    return found

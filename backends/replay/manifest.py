@@ -1,0 +1,89 @@
+"""Segmentation by a manifest: a YAML list of ``{trial, file, start, end}`` entries.
+
+``file`` is relative to the manifest; ``start``/``end`` are seconds in the file's own time
+base (the TUM/CSV first column, the bag's header stamps) and default to the file's first
+and last ground-truth sample. t = 0 of the trial is ``start``. Example::
+
+    - {trial: pose-straight-none-r01, file: tum/trial01.txt}
+    - {trial: pose-straight-none-r02, file: session.mcap, start: 1733050012.5, end: 1733050031}
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from isoplan.backends.logs.model import Recording
+from isoplan.backends.replay.segment import Segment, Segmentation
+from isoplan.spec.errors import Issue, PlanError
+from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+
+
+class ManifestEntry(BaseModel):
+    """One trial's recording."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    trial: str
+    file: str
+    start: float | None = None
+    end: float | None = None
+
+    @model_validator(mode="after")
+    def _ordered(self) -> ManifestEntry:
+        if self.start is not None and self.end is not None and self.end <= self.start:
+            raise ValueError(f"end ({self.end}) must be after start ({self.start})")
+        return self
+
+
+def is_manifest(path: Path) -> bool:
+    return path.is_file() and path.suffix.lower() in {".yaml", ".yml"}
+
+
+def read_manifest(path: Path) -> list[ManifestEntry]:
+    """Parse and check a manifest; raises ``PlanError`` with one issue per bad entry."""
+    import yaml
+
+    try:
+        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise PlanError(Issue(f"cannot read replay manifest: {exc}", file=str(path))) from exc
+    if not isinstance(data, list) or not data:
+        raise PlanError(Issue("a replay manifest is a non-empty list of {trial, file, start, end}", file=str(path)))  # fmt: skip
+    entries: list[ManifestEntry] = []
+    issues: list[Issue] = []
+    seen: dict[str, int] = {}
+    for i, item in enumerate(data):
+        try:
+            entry = ManifestEntry.model_validate(item)
+        except ValidationError as exc:
+            issues += [Issue(e["msg"], file=str(path), field=".".join(map(str, (i, *e["loc"])))) for e in exc.errors()]  # fmt: skip
+            continue
+        if entry.trial in seen:
+            issues.append(Issue(f"trial {entry.trial} is listed twice (entries {seen[entry.trial]} and {i})", file=str(path), field=f"{i}.trial"))  # fmt: skip
+        seen[entry.trial] = i
+        if not (path.parent / entry.file).exists():
+            issues.append(Issue(f"file {entry.file} does not exist (relative to the manifest)", file=str(path), field=f"{i}.file"))  # fmt: skip
+        entries.append(entry)
+    if issues:
+        raise PlanError(issues)
+    return entries
+
+
+def manifest_segments(
+    path: Path, load: Callable[[Path], Recording], known: set[str] | None
+) -> Segmentation:
+    """Segments of the manifest's trials; ``known`` (the schedule's ids) rejects unknown ones."""
+    entries = read_manifest(path)
+    if known is not None:
+        unknown = [Issue(f"trial {e.trial} is not in the plan's schedule", file=str(path), field=f"{i}.trial") for i, e in enumerate(entries) if e.trial not in known]  # fmt: skip
+        if unknown:
+            raise PlanError(unknown)
+    found: Segmentation = {}
+    for e in entries:
+        rec = load((path.parent / e.file).resolve())
+        t = rec.ground_truth.t_ns
+        start = int(t[0]) if e.start is None else round(e.start * 1e9)
+        end = int(t[-1]) if e.end is None else round(e.end * 1e9)
+        found[e.trial] = Segment(e.trial, rec, start, end, "manifest")
+    return found

@@ -1,0 +1,44 @@
+"""Where a log's topics come from: the lab profile, and isoplan's own run-bag topics."""
+
+from __future__ import annotations
+
+from isoplan.backends.base import BackendOptions
+from isoplan.backends.logs.bag import BagTopics
+from isoplan.spec.lab_profile import LabProfile, load_lab_profile
+
+ISOPLAN = {"ground_truth": "/isoplan/ground_truth", "odom": "/isoplan/odom", "map": "/isoplan/map"}
+"""Topics of a run bag written by isoplan (docs/architecture.md, "Run bag"); tried first."""
+
+
+def resolve_profile(options: BackendOptions) -> LabProfile:
+    """``settings["profile"]`` (a LabProfile or a YAML path), else the plan's ``zenoh:``
+    section, else the defaults of spec/lab_profile.py."""
+    given = options.settings.get("profile")
+    if isinstance(given, LabProfile):
+        return given
+    if given:
+        return load_lab_profile(str(given))
+    section = getattr(options.plan, "zenoh", None)
+    if isinstance(section, LabProfile):
+        return section
+    if isinstance(section, dict):
+        return LabProfile.model_validate(section)
+    return LabProfile()
+
+
+def _names(profile: LabProfile, topic: str | None) -> tuple[str, ...]:
+    if topic is None:
+        return ()
+    base = topic.strip("/")
+    ns = profile.namespace.strip("/")
+    return (f"/{ns}/{base}", f"/{base}") if ns else (f"/{base}",)
+
+
+def bag_topics(profile: LabProfile) -> BagTopics:
+    """Candidate topics per field: isoplan's run-bag topic, then the profile's (namespaced)."""
+    t = profile.topics
+    return BagTopics(
+        ground_truth=(ISOPLAN["ground_truth"], *_names(profile, t.ground_truth)),
+        odom=(ISOPLAN["odom"], *_names(profile, t.odom)),
+        map=(ISOPLAN["map"], *_names(profile, t.map)),
+    )
