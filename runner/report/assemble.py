@@ -1,0 +1,238 @@
+"""Assemble a :class:`ReportData` from a stored run, or read one from a report.json.
+
+Who calls: ``isoplan report`` and ``isoplan diff``. Reads the store only (never writes);
+records are loaded one trial at a time and reduced to plot data at once.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from isoplan.runner.report.data import (
+    CLAUSE_TITLES,
+    Acceptance,
+    ClauseSection,
+    Configuration,
+    Finding,
+    MetricRow,
+    Provenance,
+    ReportData,
+    TrialRow,
+)
+from isoplan.runner.report.figures import build_figures
+from isoplan.runner.report.quantities import amount_in, split_limit
+from isoplan.spec.errors import PlanError, StoreError
+from isoplan.spec.trial import CLAUSE_NUMBERS, Trial, TrialRecord
+from isoplan.spec.units import UnitError
+
+
+def load_report(ref: str, store_path: str | Path) -> ReportData:
+    """A run's report data: ``ref`` is a path to a report.json, or a run id in the store."""
+    path = Path(ref)
+    if path.suffix == ".json" or path.is_file():
+        if not path.is_file():
+            raise StoreError(f"no report file {path}")
+        try:
+            doc = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise StoreError(f"{path} is not a readable report.json: {exc}") from exc
+        return ReportData.from_json(doc)
+    from isoplan.runner.store import Store
+
+    with Store(store_path, readonly=True) as store:
+        return from_store(store, ref)
+
+
+def from_store(store: Any, ref: str) -> ReportData:
+    """Build the report of run ``ref`` (id, unique prefix or ``last``) from an open Store."""
+    run = store.run(ref)
+    plan = _plan_dict(run.plan_json)
+    rows = store.trials(run.id)
+    metrics = [MetricRow.from_any(m) for m in store.metrics(run.id)]
+    trials_by_clause: dict[str, list[tuple[Any, Trial]]] = defaultdict(list)
+    for row in rows:
+        trials_by_clause[row.clause].append((row, row.trial()))
+    sections = []
+    conditions: dict[str, list[float]] = defaultdict(list)
+    for clause in CLAUSE_NUMBERS:
+        if clause not in trials_by_clause:
+            continue
+        entries = trials_by_clause[clause]
+        pairs: list[tuple[Trial, TrialRecord]] = []
+        for row, trial in entries:
+            if _trial_row(row).eligible:
+                record = store.record(run.id, row.trial_id)
+                if record is not None:
+                    pairs.append((trial, record))
+                    for k, v in record.conditions.items():
+                        conditions[k].append(float(v))
+        clause_metrics = [m for m in metrics if m.clause == clause]
+        sections.append(
+            _section(clause, entries, pairs, clause_metrics, acceptance_of(plan, clause))
+        )
+    provenance = Provenance(
+        run_id=run.id,
+        plan_name=str(run.name or plan.get("name") or ""),
+        plan_hash=run.plan_hash,
+        isoplan_version=run.isoplan_version,
+        backend=run.backend,
+        backend_version=str(run.backend_version or ""),
+        robot=str(run.robot or ""),
+        firmware=str(run.firmware or ""),
+        host=run.host,
+        started=run.started,
+        ended=str(run.ended or ""),
+        status=run.status,
+        site=str(run.site or ""),
+    )
+    return ReportData(
+        provenance=provenance,
+        plan=plan,
+        clauses=tuple(sections),
+        findings=tuple(Finding.from_any(f) for f in store.findings(run.id)),
+        deviations=tuple(_deviations(plan)),
+        defaults_used=tuple(defaults_used(run, plan)),
+        recorded_conditions=_summarise(conditions),
+    )
+
+
+def _plan_dict(plan_json: str | Mapping[str, Any]) -> dict[str, Any]:
+    if isinstance(plan_json, Mapping):
+        return dict(plan_json)
+    try:
+        doc = json.loads(plan_json)
+    except json.JSONDecodeError as exc:
+        raise StoreError(f"the stored plan is not valid JSON: {exc}") from exc
+    if not isinstance(doc, dict):
+        raise StoreError("the stored plan is not a JSON object")
+    return doc
+
+
+def _trial_row(row: Any) -> TrialRow:
+    return TrialRow(
+        trial_id=row.trial_id,
+        clause=row.clause,
+        configuration_key=row.configuration_key,
+        repetition=int(row.repetition),
+        seed=int(row.seed),
+        outcome=str(row.outcome or "pending"),
+        reason=str(row.reason or ""),
+        attempts=int(row.attempts or 0),
+    )
+
+
+def _section(
+    clause: str,
+    entries: Sequence[tuple[Any, Trial]],
+    pairs: Sequence[tuple[Trial, TrialRecord]],
+    metrics: Sequence[MetricRow],
+    acceptance: Sequence[Acceptance],
+) -> ClauseSection:
+    trial_rows = [_trial_row(row) for row, _ in entries]
+    configurations: dict[str, Configuration] = {}
+    for (_, trial), tr in zip(entries, trial_rows, strict=True):
+        c = configurations.get(trial.configuration_key)
+        configurations[trial.configuration_key] = Configuration(
+            key=trial.configuration_key,
+            parameters=dict(trial.configuration),
+            length_unit=trial.length_unit,
+            trials=(c.trials if c else 0) + 1,
+            eligible=(c.eligible if c else 0) + int(tr.eligible),
+        )
+    return ClauseSection(
+        clause=clause,
+        number=CLAUSE_NUMBERS[clause],
+        title=CLAUSE_TITLES[clause],
+        length_units=tuple(sorted({c.length_unit for c in configurations.values()})),
+        configurations=tuple(configurations.values()),
+        metrics=tuple(metrics),
+        trials=tuple(trial_rows),
+        figures=tuple(build_figures(clause, pairs, metrics)),
+        acceptance=tuple(acceptance),
+    )
+
+
+def acceptance_of(plan: Mapping[str, Any], clause: str) -> list[Acceptance]:
+    """The acceptance thresholds of ``tests.<clause>.accept`` (metric -> ``"< 20 mm"``).
+
+    The limit is stored in SI (m, deg, s; a ``%`` limit on a rate is taken as a fraction),
+    matching the metric units of the clause modules. Raises PlanError on a malformed limit.
+    """
+    tests = plan.get("tests") or {}
+    section = tests.get(clause) or {}
+    accept = section.get("accept") if isinstance(section, Mapping) else None
+    out = []
+    for name, text in (accept or {}).items():
+        try:
+            op, amount = split_limit(str(text))
+            unit = _si_unit_of(amount)
+            limit = amount_in(amount, unit)
+        except UnitError as exc:
+            raise PlanError(f"tests.{clause}.accept.{name}: {exc}") from exc
+        out.append(
+            Acceptance(clause=clause, metric=name, op=op, limit=limit, unit=unit, text=str(text))
+        )
+    return out
+
+
+def _si_unit_of(amount: str) -> str:
+    """The stored metric unit a written amount converts to: ``20 mm`` -> m, ``90 %`` -> 1."""
+    from isoplan.spec.units import parse_any, parse_quantity
+
+    q = parse_quantity(amount)
+    if not q.unit:
+        return "1"
+    if q.unit == "%":
+        return "1"
+    return parse_any(amount)[1].target
+
+
+def _deviations(plan: Mapping[str, Any]) -> Iterable[Mapping[str, Any]]:
+    """Declared deviations from clause 4 (the plan's ``deviations`` list)."""
+    value = plan.get("deviations") or []
+    if isinstance(value, Mapping):
+        return [{"rule": k, "reason": v} for k, v in value.items()]
+    return [d if isinstance(d, Mapping) else {"reason": str(d)} for d in value]
+
+
+def defaults_used(run: Any, plan: Mapping[str, Any]) -> list[Any]:
+    """Every [default] the run used: from the run's options if stored, else by recompiling."""
+    options = getattr(run, "options", None) or {}
+    if "defaults_used" in options:
+        return list(options["defaults_used"])
+    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.plan import load_plan
+
+    try:
+        schedule = compile_plan(load_plan(run.plan_text))
+    except PlanError:
+        return []
+    return [_plain_default(d) for d in schedule.defaults_used]
+
+
+def _plain_default(d: Any) -> Any:
+    if isinstance(d, (str, int, float, Mapping)):
+        return d
+    if hasattr(d, "__dataclass_fields__"):
+        return {k: getattr(d, k) for k in d.__dataclass_fields__}
+    if hasattr(d, "model_dump"):
+        return d.model_dump(mode="json")
+    return str(d)
+
+
+def _summarise(values: Mapping[str, list[float]]) -> dict[str, dict[str, float]]:
+    out = {}
+    for key, xs in sorted(values.items()):
+        a = np.asarray(xs, float)
+        out[key] = {
+            "min": float(a.min()),
+            "max": float(a.max()),
+            "mean": float(a.mean()),
+            "n": int(a.size),
+        }
+    return out

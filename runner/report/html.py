@@ -1,0 +1,358 @@
+"""The test report as one self-contained HTML file (no network, no external CSS or JS).
+
+Laid out as a test report of ISO 18646-2 ("What every report contains"): provenance, robot
+and L_U, conditions and preparations, measurement system and landmarks, clause-4 findings
+and declared deviations, every [default] used, then one section per clause (configurations,
+results with units, n and 95 % CI, acceptance checks, plots, excluded trials), and every
+trial in an appendix. Plots are inline SVG from :mod:`isoplan.runner.report.plots`.
+"""
+
+from __future__ import annotations
+
+import re
+from collections import Counter
+from collections.abc import Iterable, Mapping, Sequence
+from html import escape
+from typing import Any
+
+from isoplan.runner.report.checks import Check, check_configuration
+from isoplan.runner.report.data import ClauseSection, MetricRow, ReportData
+from isoplan.runner.report.plots import render_svg
+
+CSS = """
+body{font-family:"DejaVu Sans",Arial,sans-serif;font-size:13px;color:#111;margin:0;background:#f4f4f4}
+main{max-width:1060px;margin:0 auto;background:#fff;padding:24px 36px 48px}
+h1{font-size:22px;margin:0 0 4px}h2{font-size:17px;border-bottom:2px solid #234;padding-bottom:3px;margin-top:30px}
+h3{font-size:14px;margin:18px 0 6px}.sub{color:#555;margin:0 0 14px}
+table{border-collapse:collapse;margin:6px 0 10px;width:100%}
+th,td{border:1px solid #ccc;padding:3px 6px;text-align:left;vertical-align:top}
+th{background:#e8edf3}td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
+table.kv th{width:28%}.pass{color:#176a1d;font-weight:bold}.fail{color:#b00020;font-weight:bold}
+.warn{color:#8a5a00}.badge{display:inline-block;padding:1px 7px;border-radius:9px;background:#e8edf3;margin-right:6px}
+figure.plot{margin:10px 0 16px;border:1px solid #ddd;padding:6px}figure.plot svg{width:100%;height:auto}
+figcaption{font-size:12px;color:#444}nav{columns:2;font-size:12px}code{font-size:12px}
+.summary td{font-size:13px}
+"""
+
+DISPLAY = {"m": ("mm", 1000.0, 2), "deg": ("°", 1.0, 3), "s": ("s", 1.0, 3), "%": ("%", 1.0, 2)}
+"""Stored unit -> (displayed unit, factor, decimals): lengths are shown in mm."""
+
+
+def render_html(report: ReportData) -> str:
+    """The whole report as one HTML document."""
+    p = report.provenance
+    title = f"Test report: {p.plan_name or 'isoplan run'} — {p.robot} {p.firmware}".strip()
+    parts = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{escape(title)}</title><style>{CSS}</style></head><body><main>",
+        f"<h1>{escape(title)}</h1>",
+        '<p class="sub">Navigation performance tests per ISO 18646-2:2024, '
+        f"run <code>{escape(p.run_id)}</code>, {escape(p.started)} – {escape(p.ended)}</p>",
+        _summary(report),
+        _contents(report),
+        _section("provenance", "1 Provenance", _provenance(report)),
+        _section("robot", "2 Robot and length unit", _robot(report)),
+        _section("conditions", "3 Test conditions and facility", _conditions(report)),
+        _section("findings", "4 Clause-4 findings and declared deviations", _findings(report)),
+        _section("defaults", "5 Project defaults used", _defaults(report)),
+    ]
+    figure_no = 0
+    for i, section in enumerate(report.clauses, start=6):
+        body, figure_no = _clause(section, figure_no)
+        parts.append(
+            f'<section class="clause" id="clause-{section.number}" data-clause="{section.clause}">'
+            f"<h2>{i} Clause {section.number}: {escape(section.title)}</h2>{body}</section>"
+        )
+    parts.append(
+        _section("trials", "Appendix: every trial", _trial_table(report.trials, reasons=True))
+    )
+    parts.append("</main></body></html>")
+    return "\n".join(parts)
+
+
+def _section(ident: str, heading: str, body: str) -> str:
+    return f'<section id="{ident}"><h2>{escape(heading)}</h2>{body}</section>'
+
+
+def _contents(report: ReportData) -> str:
+    items = [
+        ("provenance", "Provenance"),
+        ("robot", "Robot and length unit"),
+        ("conditions", "Test conditions and facility"),
+        ("findings", "Clause-4 findings and deviations"),
+        ("defaults", "Project defaults used"),
+        *((f"clause-{c.number}", f"Clause {c.number}: {c.title}") for c in report.clauses),
+        ("trials", "Every trial"),
+    ]
+    links = "".join(f'<li><a href="#{a}">{escape(t)}</a></li>' for a, t in items)
+    return f"<nav><ol>{links}</ol></nav>"
+
+
+def _summary(report: ReportData) -> str:
+    outcomes = Counter(t.outcome for t in report.trials)
+    checks = [
+        c for s in report.clauses for k in s.configurations for c in check_configuration(s, k.key)
+    ]
+    failed = sum(not c.passed for c in checks)
+    levels = Counter(f.level for f in report.findings)
+    verdict = (
+        "no acceptance thresholds declared"
+        if not checks
+        else f'<span class="{"fail" if failed else "pass"}">'
+        f"{len(checks) - failed} of {len(checks)} acceptance checks met</span>"
+    )
+    rows = [
+        ("Acceptance", verdict),
+        ("Trials", " ".join(f'<span class="badge">{escape(k)}: {v}</span>' for k, v in sorted(outcomes.items()))),
+        ("Excluded trials", str(len(report.excluded))),
+        ("Clause-4 findings", ", ".join(f"{v} {escape(k)}" for k, v in sorted(levels.items())) or "none"),
+        ("Clauses", ", ".join(f"{c.number} ({escape(c.clause)})" for c in report.clauses)),
+    ]  # fmt: skip
+    return (
+        '<table class="kv summary">'
+        + "".join(f"<tr><th>{escape(k)}</th><td>{v}</td></tr>" for k, v in rows)
+        + "</table>"
+    )
+
+
+def _kv(pairs: Iterable[tuple[str, Any]]) -> str:
+    rows = "".join(f"<tr><th>{escape(k)}</th><td>{_value(v)}</td></tr>" for k, v in pairs)
+    return f'<table class="kv">{rows}</table>' if rows else "<p>none recorded</p>"
+
+
+def _flatten(value: Any, prefix: str = "") -> list[tuple[str, Any]]:
+    if isinstance(value, Mapping):
+        out: list[tuple[str, Any]] = []
+        for k, v in value.items():
+            out += _flatten(v, f"{prefix}.{k}" if prefix else str(k))
+        return out
+    return [(prefix, value)]
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        if all(isinstance(x, (str, int, float, bool)) or x is None for x in v):
+            return escape(", ".join(str(x) for x in v))
+        return "<br>".join(_value(x) for x in v)
+    if isinstance(v, Mapping):
+        return escape(", ".join(f"{k}: {x}" for k, x in v.items()))
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return escape("" if v is None else str(v))
+
+
+def _provenance(report: ReportData) -> str:
+    p = report.provenance
+    return _kv(
+        [
+            ("Run id", p.run_id),
+            ("Plan", p.plan_name),
+            ("Plan hash", p.plan_hash),
+            ("Standard", report.plan.get("standard", "ISO 18646-2:2024")),
+            ("Robot", p.robot),
+            ("Firmware", p.firmware),
+            ("Backend", f"{p.backend} {p.backend_version}".strip()),
+            ("isoplan version", p.isoplan_version),
+            ("Host", p.host),
+            ("Site", p.site),
+            ("Started", p.started),
+            ("Ended", p.ended),
+            ("Status", p.status),
+        ]
+    )
+
+
+def _robot(report: ReportData) -> str:
+    robot = report.plan.get("robot") or {}
+    rows = _flatten(robot)
+    lu_rows = "".join(
+        f"<tr><td>{c.number}</td><td>{escape(c.title)}</td>"
+        f'<td class="num">{", ".join(f"{lu * 1000:.0f} mm" for lu in c.length_units)}</td>'
+        f"<td>{_value(_lu_reason(report.plan, c.clause))}</td></tr>"
+        for c in report.clauses
+    )
+    return (
+        _kv(rows)
+        + "<h3>Length unit L_U per test (ISO 18646-2 4.5)</h3>"
+        + "<table><tr><th>Clause</th><th>Test</th><th>L_U</th><th>Reason if increased</th></tr>"
+        + lu_rows
+        + "</table>"
+    )
+
+
+def _lu_reason(plan: Mapping[str, Any], clause: str) -> Any:
+    section = (plan.get("tests") or {}).get(clause) or {}
+    lu = section.get("length_unit") if isinstance(section, Mapping) else None
+    return lu.get("reason", "") if isinstance(lu, Mapping) else ""
+
+
+def _conditions(report: ReportData) -> str:
+    plan = report.plan
+    rec = report.recorded_conditions
+    recorded = "".join(
+        f"<tr><td>{escape(k)}</td><td class='num'>{v['min']:.4g}</td><td class='num'>{v['max']:.4g}</td>"
+        f"<td class='num'>{v['mean']:.4g}</td><td class='num'>{int(v['n'])}</td></tr>"
+        for k, v in rec.items()
+    )
+    preparations = plan.get("preparations") or (plan.get("robot") or {}).get("preparations") or []
+    return (
+        "<h3>Declared environmental and surface conditions</h3>"
+        + _kv(_flatten(plan.get("conditions") or {}))
+        + "<h3>Recorded during the trials</h3>"
+        + (
+            "<table><tr><th>Quantity</th><th>min</th><th>max</th><th>mean</th><th>trials</th></tr>"
+            + recorded
+            + "</table>"
+            if recorded
+            else "<p>no conditions were recorded by the backend</p>"
+        )
+        + "<h3>Preparations for operation</h3>"
+        + (
+            "<ol>" + "".join(f"<li>{_value(x)}</li>" for x in preparations) + "</ol>"
+            if preparations
+            else "<p>none declared</p>"
+        )
+        + "<h3>Facility: measurement system, landmarks, surface</h3>"
+        + _kv(_flatten(plan.get("facility") or {}))
+    )
+
+
+def _findings(report: ReportData) -> str:
+    rows = "".join(
+        f'<tr><td class="{"fail" if f.level == "error" else "warn"}">{escape(f.level)}</td>'
+        f"<td>{escape(f.rule)}</td><td>{escape(f.clause)}</td><td>{escape(f.trial_id or 'plan')}</td>"
+        f"<td>{escape(f.message)}</td><td>{'yes' if f.accepted else ''}</td></tr>"
+        for f in report.findings
+    )
+    out = (
+        "<table><tr><th>Level</th><th>Rule</th><th>Clause</th><th>Where</th><th>Finding</th>"
+        f"<th>Accepted deviation</th></tr>{rows}</table>"
+        if rows
+        else "<p>No clause-4 findings: every checked test condition was met.</p>"
+    )
+    out += "<h3>Declared deviations</h3>"
+    out += (
+        "<table><tr><th>Deviation</th></tr>"
+        + "".join(f"<tr><td>{_value(d)}</td></tr>" for d in report.deviations)
+        + "</table>"
+        if report.deviations
+        else "<p>none declared</p>"
+    )
+    return out
+
+
+def _defaults(report: ReportData) -> str:
+    if not report.defaults_used:
+        return "<p>No project [default] was used: every value came from the plan.</p>"
+    items = "".join(f"<li>{_value(d)}</li>" for d in report.defaults_used)
+    return (
+        "<p>Values the standard does not fix and the plan did not set; "
+        f"the project's documented defaults were used:</p><ul>{items}</ul>"
+    )
+
+
+def display(value: float | None, unit: str) -> tuple[str, str]:
+    """(number, unit) as shown in the report: lengths in mm, rates as given."""
+    shown, factor, digits = DISPLAY.get(unit, ("", 1.0, 4))
+    if value is None:
+        return "—", shown
+    return f"{value * factor:.{digits}f}", shown
+
+
+def _results(metrics: Sequence[MetricRow]) -> str:
+    if not metrics:
+        return "<p>No results: no eligible trial.</p>"
+    rows = []
+    for m in metrics:
+        v, unit = display(m.value, m.unit)
+        lo, _ = display(m.ci_low, m.unit)
+        hi, _ = display(m.ci_high, m.unit)
+        ci = f"[{lo}, {hi}]" if m.ci_low is not None or m.ci_high is not None else "—"
+        warn = f'<span class="warn">{escape(m.warning)}</span>' if m.warning else ""
+        rows.append(
+            f"<tr><td>{escape(m.configuration)}</td><td>{escape(m.name)}</td>"
+            f'<td class="num">{v}</td><td>{escape(unit)}</td><td class="num">{m.n}</td>'
+            f'<td class="num">{ci}</td><td>{warn}</td></tr>'
+        )
+    return (
+        "<table class='results'><tr><th>Configuration</th><th>Result</th><th>Value</th>"
+        "<th>Unit</th><th>n</th><th>95 % CI</th><th>Note</th></tr>" + "".join(rows) + "</table>"
+    )
+
+
+def _checks(checks: Sequence[Check]) -> str:
+    if not checks:
+        return ""
+    rows = "".join(
+        f"<tr><td>{escape(c.configuration)}</td><td>{escape(c.acceptance.metric)} "
+        f'{escape(c.acceptance.text)}</td><td class="{"pass" if c.passed else "fail"}">'
+        f"{'met' if c.passed else 'NOT MET'}</td><td>{escape(c.message)}</td></tr>"
+        for c in checks
+    )
+    return (
+        "<h3>Acceptance thresholds declared by the plan</h3><table><tr><th>Configuration</th>"
+        f"<th>Requirement</th><th>Verdict</th><th>Detail</th></tr>{rows}</table>"
+    )
+
+
+def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
+    configs = "".join(
+        f"<tr><td>{escape(c.key)}</td><td>{_value(dict(c.parameters))}</td>"
+        f'<td class="num">{c.length_unit * 1000:.0f} mm</td><td class="num">{c.trials}</td>'
+        f'<td class="num">{c.eligible}</td></tr>'
+        for c in section.configurations
+    )
+    out = [
+        "<h3>Test configurations</h3><table><tr><th>Configuration</th><th>Parameters</th>"
+        f"<th>L_U</th><th>Trials</th><th>Eligible</th></tr>{configs}</table>",
+        "<h3>Results</h3>",
+        _results(section.metrics),
+        _checks([c for k in section.configurations for c in check_configuration(section, k.key)]),
+    ]
+    if section.figures:
+        out.append("<h3>Plots</h3>")
+    for fig in section.figures:
+        figure_no += 1
+        svg = _scope_ids(render_svg(fig), f"f{figure_no}-")
+        out.append(
+            f'<figure class="plot" id="figure-{figure_no}" data-kind="{fig.kind}">{svg}'
+            f"<figcaption>Figure {figure_no}: {escape(fig.title)}</figcaption></figure>"
+        )
+    out.append("<h3>Excluded trials</h3>")
+    out.append(
+        _trial_table(section.excluded, reasons=True)
+        if section.excluded
+        else "<p>None: every trial entered the results.</p>"
+    )
+    return "".join(out), figure_no
+
+
+def _trial_table(trials: Sequence[Any], *, reasons: bool) -> str:
+    rows = "".join(
+        f'<tr class="trial {escape(t.outcome)}"><td><code>{escape(t.trial_id)}</code></td>'
+        f"<td>{escape(t.clause)}</td><td>{escape(t.configuration_key)}</td>"
+        f'<td class="num">{t.repetition}</td><td class="num">{t.attempts}</td>'
+        f"<td>{escape(t.outcome)}</td><td>{escape(t.reason) if reasons else ''}</td></tr>"
+        for t in trials
+    )
+    return (
+        "<table><tr><th>Trial</th><th>Clause</th><th>Configuration</th><th>Repetition</th>"
+        f"<th>Attempts</th><th>Outcome</th><th>Reason</th></tr>{rows}</table>"
+    )
+
+
+_ID = re.compile(r'\bid="([^"]+)"')
+
+
+def _scope_ids(svg: str, prefix: str) -> str:
+    """Prefix every id of an SVG (and the references to it) so that inline SVGs never clash."""
+    ids = set(_ID.findall(svg))
+    if not ids:
+        return svg
+    svg = _ID.sub(lambda m: f'id="{prefix}{m.group(1)}"', svg)
+    pattern = re.compile(
+        r"#(" + "|".join(re.escape(i) for i in sorted(ids, key=len, reverse=True)) + r")\b"
+    )
+    return pattern.sub(lambda m: f"#{prefix}{m.group(1)}", svg)

@@ -1,0 +1,72 @@
+"""junit.xml: one test case per test configuration, failing on a missed acceptance threshold.
+
+Layout (the JUnit XML that CI systems read): ``<testsuites>`` of one ``<testsuite>`` per
+clause of ISO 18646-2; per configuration a ``<testcase classname="isoplan.<clause>"
+name="<configuration>">`` with a ``<failure>`` per threshold of ``tests.<clause>.accept``
+it misses, ``<skipped>`` when no trial of it was eligible and nothing was required, and the
+configuration's results in ``<system-out>``.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+from isoplan.runner.report.checks import base_configuration, check_configuration
+from isoplan.runner.report.data import ReportData
+
+
+def junit_xml(report: ReportData) -> str:
+    """The junit.xml document of a report, as text."""
+    root = ET.Element("testsuites", name=f"isoplan run {report.provenance.run_id}")
+    total = failures = skipped = 0
+    for section in report.clauses:
+        suite = ET.SubElement(
+            root,
+            "testsuite",
+            name=f"ISO 18646-2 clause {section.number}: {section.title}",
+            timestamp=report.provenance.started,
+            hostname=report.provenance.host,
+        )
+        props = ET.SubElement(suite, "properties")
+        for key, value in (
+            ("plan_hash", report.provenance.plan_hash),
+            ("firmware", report.provenance.firmware),
+            ("backend", report.provenance.backend),
+        ):
+            ET.SubElement(props, "property", name=key, value=value)
+        n_fail = n_skip = 0
+        for config in section.configurations:
+            case = ET.SubElement(
+                suite, "testcase", classname=f"isoplan.{section.clause}", name=config.key
+            )
+            checks = check_configuration(section, config.key)
+            for check in checks:
+                if not check.passed:
+                    ET.SubElement(
+                        case, "failure", message=check.message, type="acceptance"
+                    ).text = f"{check.acceptance.metric} {check.acceptance.text}"
+            if any(not c.passed for c in checks):
+                n_fail += 1
+            elif config.eligible == 0:
+                ET.SubElement(case, "skipped", message="no eligible trial")
+                n_skip += 1
+            lines = [f"trials: {config.trials}, eligible: {config.eligible}"]
+            lines += [
+                f"{m.configuration} {m.name} = {m.value} {m.unit} (n={m.n}, "
+                f"95% CI [{m.ci_low}, {m.ci_high}])"
+                for m in section.metrics
+                if base_configuration(m.configuration) == config.key
+            ]
+            ET.SubElement(case, "system-out").text = "\n".join(lines)
+        count = len(section.configurations)
+        suite.set("tests", str(count))
+        suite.set("failures", str(n_fail))
+        suite.set("errors", "0")
+        suite.set("skipped", str(n_skip))
+        total, failures, skipped = total + count, failures + n_fail, skipped + n_skip
+    root.set("tests", str(total))
+    root.set("failures", str(failures))
+    root.set("errors", "0")
+    root.set("skipped", str(skipped))
+    ET.indent(root)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"

@@ -1,0 +1,232 @@
+"""Draw the report's figures as inline SVG with matplotlib (Agg-free SVG canvas, no pyplot).
+
+Input: the plot data of :mod:`isoplan.runner.report.figures`; output: an ``<svg>`` element
+as text, without XML prologue, ready to be embedded in the HTML. matplotlib is imported
+inside :func:`render_svg` only (it is not on the CLI's import path). SVG ids are salted
+with a fixed string, so the same data gives the same bytes.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import re
+from collections.abc import Callable, Mapping
+from typing import Any
+
+from isoplan.runner.report.data import Figure
+
+MM = 1000.0
+COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+"""Colours of the series (matplotlib's tab10 start); obstacles grey, contacts red."""
+
+
+def render_svg(figure: Figure) -> str:
+    """The ``<svg>`` text of one figure; raises KeyError for an unknown figure kind."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    from matplotlib.figure import Figure as MplFigure
+
+    draw = _DRAWERS[figure.kind]
+    params = {"svg.fonttype": "none", "svg.hashsalt": "isoplan", "font.size": 8}
+    with matplotlib.rc_context(params):
+        fig = MplFigure(figsize=(7.2, 3.4), layout="constrained")
+        draw(fig, figure.data)
+        fig.suptitle(figure.title, fontsize=9)
+        buf = io.StringIO()
+        fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
+    text = buf.getvalue()
+    text = text[text.index("<svg") :]
+    return re.sub(r"<!--.*?-->", "", text, flags=re.S)
+
+
+def _patches(ax: Any, objects: list[Mapping[str, Any]]) -> None:
+    """Draw facility solids: grey footprints, overhangs (z_min > 0) hatched."""
+    from matplotlib.patches import Circle, Rectangle
+    from matplotlib.transforms import Affine2D
+
+    for o in objects:
+        over = o.get("z_min", 0.0) > 0.0
+        style = {
+            "facecolor": "#bbbbbb" if o["role"] != "wall" else "#777777",
+            "edgecolor": "#444444",
+            "hatch": "//" if over else None,
+            "alpha": 0.8,
+            "linewidth": 0.6,
+        }
+        if o["kind"] == "cylinder":
+            patch = Circle((o["x"], o["y"]), o["length"] / 2.0, **style)
+        else:
+            patch = Rectangle(
+                (-o["length"] / 2.0, -o["width"] / 2.0), o["length"], o["width"], **style
+            )
+            patch.set_transform(
+                Affine2D().rotate_deg(o["theta_deg"]).translate(o["x"], o["y"]) + ax.transData
+            )
+        ax.add_patch(patch)
+        if o["role"] == "obstacle":
+            ax.annotate(o["id"], (o["x"], o["y"]), fontsize=7, ha="center", va="center")
+
+
+def _xy(ax: Any) -> None:
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(True, linewidth=0.3)
+
+
+def draw_pose_cluster(fig: Any, data: Mapping[str, Any]) -> None:
+    """Clause 5: per command pose, attained positions (mm, in the command pose's frame) with
+    the barycentre, the A_p offset, the R_p circle and heading-error ticks."""
+    import numpy as np
+    from matplotlib.patches import Circle
+
+    poses = data["poses"]
+    axes = fig.subplots(1, len(poses), squeeze=False)[0]
+    for ax, pose in zip(axes, poses, strict=True):
+        xc, yc, oc = pose["command"]
+        att = np.asarray(pose["attained"], float)
+        c, s = math.cos(math.radians(oc)), math.sin(math.radians(oc))
+        dx, dy = att[:, 0] - xc, att[:, 1] - yc
+        u, v = (c * dx + s * dy) * MM, (-s * dx + c * dy) * MM
+        z = (att[:, 2] - oc + 180.0) % 360.0 - 180.0
+        extent = max(float(np.abs(np.concatenate([u, v, [1.0]])).max()), 1.0)
+        gain = max(1.0, 30.0 / max(float(np.abs(z).max()), 1e-9))
+        gain = float(10 ** math.floor(math.log10(gain))) if gain > 1 else 1.0
+        tick = 0.15 * extent
+        ang = np.radians(z * gain)
+        ax.plot([u, u + tick * np.cos(ang)], [v, v + tick * np.sin(ang)], color=COLOURS[0], lw=0.6)
+        ax.scatter(u, v, s=9, color=COLOURS[0], label="attained", zorder=3)
+        ax.plot([0], [0], marker="+", ms=12, color="black", label="command pose")
+        ax.annotate("", (tick * 2, 0), (0, 0), arrowprops={"arrowstyle": "->", "lw": 0.8})
+        if "barycentre" in pose:
+            bx, by = pose["barycentre"]
+            bu = (c * (bx - xc) + s * (by - yc)) * MM
+            bv = (-s * (bx - xc) + c * (by - yc)) * MM
+            ax.plot([0, bu], [0, bv], color=COLOURS[3], lw=0.8, label="A_p")
+            ax.plot([bu], [bv], marker="x", ms=7, color=COLOURS[3], label="barycentre")
+            ax.add_patch(
+                Circle((bu, bv), pose["R_p"] * MM, fill=False, ls="--", color=COLOURS[3], lw=0.8)
+            )
+            ax.set_title(
+                f"{pose['label']}: A_p {pose['A_p'] * MM:.1f} mm, "
+                f"R_p {pose['R_p'] * MM:.1f} mm, A_o {pose['A_o']:.2f}°",
+                fontsize=7,
+            )
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("along command heading (mm)")
+        ax.set_ylabel("lateral (mm)")
+        ax.grid(True, linewidth=0.3)
+        ax.text(0.02, 0.02, f"ticks: heading error ×{gain:g}", transform=ax.transAxes, fontsize=6)
+    axes[0].legend(fontsize=6, loc="upper right")
+
+
+def draw_path_deviation(fig: Any, data: Mapping[str, Any]) -> None:
+    """Clause 8: paths in the plane, and the signed deviation band along the commanded path."""
+    import numpy as np
+
+    ax_xy, ax_dev = fig.subplots(1, 2, width_ratios=(1, 1.4))
+    path = np.asarray(data["path"], float)
+    for i, traj in enumerate(data["trajectories"]):
+        t = np.asarray(traj, float)
+        ax_xy.plot(t[:, 0], t[:, 1], lw=0.6, color=COLOURS[i % len(COLOURS)], alpha=0.7)
+    ax_xy.plot(path[:, 0], path[:, 1], "k--", lw=1.0, label="commanded")
+    ax_xy.plot(path[:1, 0], path[:1, 1], "ko", ms=4)
+    ax_xy.legend(fontsize=6)
+    _xy(ax_xy)
+    s = np.asarray(data["stations"], float)
+    lo = np.asarray(data["deviation_min"], float) * MM
+    hi = np.asarray(data["deviation_max"], float) * MM
+    mean = np.asarray(data["deviation_mean"], float) * MM
+    ax_dev.fill_between(s, lo, hi, color=COLOURS[0], alpha=0.3, label="min–max over trials")
+    ax_dev.plot(s, mean, color=COLOURS[0], lw=1.0, label="mean")
+    ax_dev.axhline(0.0, color="black", lw=0.6)
+    for corner in data.get("corners", ()):
+        ax_dev.axvline(corner, color="grey", ls=":", lw=0.8)
+    ax_dev.set_xlabel("distance along commanded path (m)")
+    ax_dev.set_ylabel("deviation, left + (mm)")
+    ax_dev.grid(True, linewidth=0.3)
+    ax_dev.legend(fontsize=6)
+
+
+def draw_trajectories(fig: Any, data: Mapping[str, Any]) -> None:
+    """Clauses 6 and 7: obstacles, commanded path, trajectories, reaction and contact points."""
+    import numpy as np
+
+    ax = fig.subplots()
+    _patches(ax, data["objects"])
+    path = np.asarray(data["path"], float)
+    ax.plot(path[:, 0], path[:, 1], "k--", lw=0.8, label="commanded")
+    for i, traj in enumerate(data["trajectories"]):
+        t = np.asarray(traj, float)
+        ax.plot(t[:, 0], t[:, 1], lw=0.7, color=COLOURS[i % len(COLOURS)], alpha=0.7)
+    if data["reactions"]:
+        r = np.asarray(data["reactions"], float)
+        ax.scatter(r[:, 0], r[:, 1], s=14, color=COLOURS[1], zorder=4, label="reaction")
+    if data["contacts"]:
+        c = np.asarray(data["contacts"], float)
+        ax.scatter(c[:, 0], c[:, 1], s=30, marker="x", color="red", zorder=5, label="contact")
+    ax.legend(fontsize=6, loc="upper left")
+    _xy(ax)
+
+
+def draw_passage_success(fig: Any, data: Mapping[str, Any]) -> None:
+    """Clause 9: success rate per passage width with its confidence interval."""
+    import numpy as np
+
+    ax = fig.subplots()
+    loads = sorted({r["load"] for r in data["widths"]})
+    step = 0.8 / max(len(loads), 1)
+    labels: dict[float, str] = {}
+    for j, load in enumerate(loads):
+        rows = [r for r in data["widths"] if r["load"] == load]
+        x = np.arange(len(rows)) + j * step
+        y = np.array([r["success"] for r in rows])
+        lo = np.array([r["ci_low"] if r["ci_low"] is not None else r["success"] for r in rows])
+        hi = np.array([r["ci_high"] if r["ci_high"] is not None else r["success"] for r in rows])
+        ax.bar(x, y, width=step * 0.9, color=COLOURS[j % len(COLOURS)], label=f"load: {load}")
+        ax.errorbar(x, y, yerr=[y - lo, hi - y], fmt="none", ecolor="black", lw=0.8, capsize=2)
+        for k, r in enumerate(rows):
+            labels.setdefault(float(k), f"{r['width'] * MM:.0f} mm\n(c={r['clearance'] * MM:.0f})")
+    ax.set_xticks(list(labels), list(labels.values()), fontsize=7)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("success rate")
+    ax.set_xlabel(f"passage width W (robot width w = {data['robot_width'] * MM:.0f} mm)")
+    ax.grid(True, axis="y", linewidth=0.3)
+    ax.legend(fontsize=6)
+
+
+def draw_map_overlay(fig: Any, data: Mapping[str, Any]) -> None:
+    """Clause 10: occupied map cells over the true walls and features, with feature errors."""
+    import numpy as np
+
+    ax = fig.subplots()
+    _patches(ax, data["objects"])
+    cells = np.asarray(data["cells"], float).reshape(-1, 2)
+    ax.scatter(cells[:, 0], cells[:, 1], s=0.6, color="black", label="occupied cells", zorder=3)
+    feats = data["features"]
+    if feats:
+        true = np.array([[f["x"], f["y"]] for f in feats], float)
+        ax.scatter(true[:, 0], true[:, 1], s=24, facecolors="none", edgecolors=COLOURS[2],
+                   label="surveyed feature", zorder=4)  # fmt: skip
+        mapped = [(f, f["mapped"]) for f in feats if f.get("mapped") is not None]
+        for f, (mx, my) in mapped:
+            err = math.hypot(mx - f["x"], my - f["y"]) * MM
+            ax.plot([f["x"], mx], [f["y"], my], color=COLOURS[3], lw=0.8)
+            ax.annotate(f"{f['id']} {err:.0f} mm", (mx, my), fontsize=6, color=COLOURS[3])
+        if mapped:
+            m = np.array([xy for _, xy in mapped], float)
+            ax.scatter(m[:, 0], m[:, 1], s=18, marker="+", color=COLOURS[3], label="mapped feature",
+                       zorder=5)  # fmt: skip
+    ax.legend(fontsize=6, loc="upper right")
+    _xy(ax)
+
+
+_DRAWERS: dict[str, Callable[[Any, Mapping[str, Any]], None]] = {
+    "pose_cluster": draw_pose_cluster,
+    "path_deviation": draw_path_deviation,
+    "trajectories": draw_trajectories,
+    "passage_success": draw_passage_success,
+    "map_overlay": draw_map_overlay,
+}

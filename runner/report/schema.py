@@ -1,0 +1,193 @@
+"""The report.json schema (JSON Schema 2020-12; prose in docs/report.md).
+
+:data:`REPORT_SCHEMA` is the full schema (tests validate every written report.json against
+it with jsonschema); :func:`check_report` is the light check applied when a report.json is
+read back (``isoplan diff a/report.json b/report.json``): identity, version and the keys
+the readers rely on, with the path of the first problem in the error.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from isoplan.runner.report.data import SCHEMA_ID, SCHEMA_VERSION
+from isoplan.spec.errors import StoreError
+
+_NUM = {"type": ["number", "null"]}
+_STR = {"type": "string"}
+
+_METRIC = {
+    "type": "object",
+    "required": ["clause", "configuration", "name", "value", "unit", "n"],
+    "properties": {
+        "clause": _STR,
+        "configuration": _STR,
+        "name": _STR,
+        "value": _NUM,
+        "unit": {"enum": ["m", "deg", "s", "1", "%", "m/s", "deg/s"]},
+        "n": {"type": "integer", "minimum": 0},
+        "ci_low": _NUM,
+        "ci_high": _NUM,
+        "version": _STR,
+        "better": {"enum": ["lower", "higher", None]},
+        "samples": {"type": "array", "items": _NUM},
+        "warning": {"type": ["string", "null"]},
+    },
+}
+_TRIAL = {
+    "type": "object",
+    "required": ["trial_id", "clause", "configuration_key", "repetition", "seed", "outcome"],
+    "properties": {
+        "trial_id": _STR,
+        "clause": _STR,
+        "configuration_key": _STR,
+        "repetition": {"type": "integer"},
+        "seed": {"type": "integer"},
+        "outcome": {
+            "enum": [
+                "completed",
+                "failed_by_robot",
+                "infrastructure_error",
+                "invalid_conditions",
+                "skipped",
+                "pending",
+            ]
+        },
+        "reason": _STR,
+        "attempts": {"type": "integer"},
+    },
+}
+_SECTION = {
+    "type": "object",
+    "required": ["clause", "number", "title", "configurations", "metrics", "trials", "figures"],
+    "properties": {
+        "clause": {
+            "enum": [
+                "pose",
+                "obstacle_detection",
+                "obstacle_avoidance",
+                "path_deviation",
+                "narrow_passage",
+                "mapping",
+            ]
+        },
+        "number": _STR,
+        "title": _STR,
+        "length_units": {"type": "array", "items": {"type": "number"}},
+        "configurations": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["key", "parameters", "length_unit", "trials", "eligible"],
+            },
+        },
+        "acceptance": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["clause", "metric", "op", "limit", "unit", "text"],
+                "properties": {"op": {"enum": ["<", "<=", ">", ">="]}},
+            },
+        },
+        "metrics": {"type": "array", "items": _METRIC},
+        "trials": {"type": "array", "items": _TRIAL},
+        "figures": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["kind", "title", "configuration", "data"],
+                "properties": {
+                    "kind": {
+                        "enum": [
+                            "pose_cluster",
+                            "path_deviation",
+                            "trajectories",
+                            "passage_success",
+                            "map_overlay",
+                        ]
+                    }
+                },
+            },
+        },
+    },
+}
+_PROVENANCE_KEYS = [
+    "run_id",
+    "plan_name",
+    "plan_hash",
+    "isoplan_version",
+    "backend",
+    "backend_version",
+    "robot",
+    "firmware",
+    "host",
+    "started",
+    "ended",
+    "status",
+    "site",
+]
+
+REPORT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "$id": "https://isoplan.dev/schema/report-1.json",
+    "title": "isoplan test report (ISO 18646-2)",
+    "type": "object",
+    "required": ["schema", "schema_version", "provenance", "plan", "clauses"],
+    "properties": {
+        "schema": {"const": SCHEMA_ID},
+        "schema_version": {"const": SCHEMA_VERSION},
+        "provenance": {
+            "type": "object",
+            "required": _PROVENANCE_KEYS,
+            "properties": {k: _STR for k in _PROVENANCE_KEYS},
+            "additionalProperties": False,
+        },
+        "plan": {"type": "object"},
+        "findings": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "required": ["rule", "clause", "level", "message"],
+                "properties": {"level": _STR, "accepted": {"type": "boolean"}},
+            },
+        },
+        "deviations": {"type": "array", "items": {"type": "object"}},
+        "defaults_used": {"type": "array"},
+        "recorded_conditions": {
+            "type": "object",
+            "additionalProperties": {
+                "type": "object",
+                "required": ["min", "max", "mean", "n"],
+            },
+        },
+        "clauses": {"type": "array", "items": _SECTION},
+    },
+}
+
+
+def check_report(doc: Any) -> None:
+    """Raise StoreError unless ``doc`` looks like a report.json this isoplan can read."""
+    if not isinstance(doc, Mapping):
+        raise StoreError("report.json: the document is not a JSON object")
+    if doc.get("schema") != SCHEMA_ID:
+        raise StoreError(f"report.json: 'schema' is {doc.get('schema')!r}, expected {SCHEMA_ID!r}")
+    version = doc.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise StoreError(
+            f"report.json: schema_version {version!r} is not {SCHEMA_VERSION} (this isoplan)"
+        )
+    for key in ("provenance", "plan", "clauses"):
+        if key not in doc:
+            raise StoreError(f"report.json: missing '{key}'")
+    missing = [k for k in _PROVENANCE_KEYS if k not in doc["provenance"]]
+    if missing:
+        raise StoreError(f"report.json: provenance lacks {', '.join(missing)}")
+    for i, section in enumerate(doc["clauses"]):
+        for key in _SECTION["required"]:
+            if key not in section:
+                raise StoreError(f"report.json: clauses[{i}] lacks '{key}'")
+        for j, m in enumerate(section["metrics"]):
+            for key in _METRIC["required"]:
+                if key not in m:
+                    raise StoreError(f"report.json: clauses[{i}].metrics[{j}] lacks '{key}'")
