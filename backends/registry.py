@@ -15,6 +15,8 @@ backend asked for is imported. Errors are distinct and one line each:
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib.metadata import EntryPoint, entry_points
@@ -111,6 +113,8 @@ def load_backend(name: str) -> type[Backend]:
         BackendUnavailable: unknown name, import failure, or not a Backend class.
     """
     if ":" in name:
+        if os.getcwd() not in sys.path:  # like `python -m`: a module:Class may live in cwd
+            sys.path.append(os.getcwd())
         return _check_class(name, _import_target(name))
     eps = _entry_points()
     if name not in eps:

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from isoplan.backends import rosio
 from isoplan.runner.outcomes import TrialResult
 from isoplan.spec.trial import TrialRecord
 
@@ -65,11 +66,6 @@ def _iso_to_ns(stamp: str) -> int:
     return int(datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp() * 1e9)
 
 
-def _quaternion(theta_deg: float) -> tuple[float, float, float, float]:
-    half = math.radians(theta_deg) / 2.0
-    return 0.0, 0.0, math.sin(half), math.cos(half)
-
-
 class RunBag:
     """Writes trial results of one run into one MCAP segment (opened on the first trial)."""
 
@@ -84,17 +80,15 @@ class RunBag:
 
     def _open(self) -> None:
         from mcap.writer import CompressionType, Writer
-        from rosbags.typesys import Stores, get_typestore
 
-        self._ts = get_typestore(Stores.ROS2_JAZZY)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._file = open(self.path, "xb")  # never overwrite a segment
+        self._file = open(self.path, "xb")  # noqa: SIM115 - kept open across trials; never overwrites
         self._writer = Writer(self._file, compression=CompressionType.ZSTD)
         self._writer.start(profile="ros2", library="isoplan")
         schemas: dict[str, int] = {}
         for topic, typename in TOPICS.items():
             if typename not in schemas:
-                msgdef = self._ts.generate_msgdef(typename, ros_version=2)[0]
+                msgdef = rosio.typestore().generate_msgdef(typename, ros_version=2)[0]
                 schemas[typename] = self._writer.register_schema(
                     name=typename, encoding="ros2msg", data=msgdef.encode()
                 )
@@ -137,72 +131,25 @@ class RunBag:
         self._string("/isoplan/trial", base + int(round(duration * 1e9)), json.dumps({"event": "end", **marker}))  # fmt: skip
 
     def _record(self, rec: TrialRecord, base: int) -> None:
-        types = self._ts.types
         for row in np.asarray(rec.ground_truth):
             stamp = base + int(round(float(row[0]) * 1e9))
-            msg = types["geometry_msgs/msg/PoseStamped"](
-                header=self._header(stamp, FRAME), pose=self._pose(row[1], row[2], row[3])
-            )
-            self._put("/isoplan/ground_truth", stamp, msg)
+            self._put("/isoplan/ground_truth", stamp, rosio.pose_stamped(stamp, row[1], row[2], row[3], FRAME))  # fmt: skip
         if rec.odometry is not None:
-            zero36 = np.zeros(36, dtype=np.float64)
             for row in np.asarray(rec.odometry):
                 stamp = base + int(round(float(row[0]) * 1e9))
-                msg = types["nav_msgs/msg/Odometry"](
-                    header=self._header(stamp, "odom"),
-                    child_frame_id="base_link",
-                    pose=types["geometry_msgs/msg/PoseWithCovariance"](
-                        pose=self._pose(row[1], row[2], row[3]), covariance=zero36
-                    ),
-                    twist=types["geometry_msgs/msg/TwistWithCovariance"](
-                        twist=types["geometry_msgs/msg/Twist"](
-                            linear=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                            angular=types["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=0.0),
-                        ),
-                        covariance=zero36,
-                    ),
-                )
-                self._put("/isoplan/odom", stamp, msg)
+                self._put("/isoplan/odom", stamp, rosio.odometry(stamp, row[1], row[2], row[3]))
         for e in rec.events:
             stamp = base + int(round(e.t * 1e9))
             self._string("/isoplan/events", stamp, json.dumps({"t": e.t, "kind": e.kind, "detail": e.detail}))  # fmt: skip
         if rec.occupancy_map is not None:
-            grid = rec.occupancy_map
-            data = np.asarray(grid.data, dtype=np.int8)
             stamp = base + int(round(rec.duration * 1e9))
-            msg = types["nav_msgs/msg/OccupancyGrid"](
-                header=self._header(stamp, "map"),
-                info=types["nav_msgs/msg/MapMetaData"](
-                    map_load_time=self._time(stamp),
-                    resolution=float(grid.resolution),
-                    width=int(data.shape[1]),
-                    height=int(data.shape[0]),
-                    origin=self._pose(*grid.origin),
-                ),
-                data=data.reshape(-1),
-            )
-            self._put("/isoplan/map", stamp, msg)
-
-    def _time(self, ns: int) -> Any:
-        return self._ts.types["builtin_interfaces/msg/Time"](sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)  # fmt: skip
-
-    def _header(self, ns: int, frame: str) -> Any:
-        return self._ts.types["std_msgs/msg/Header"](stamp=self._time(ns), frame_id=frame)
-
-    def _pose(self, x: float, y: float, theta_deg: float) -> Any:
-        types = self._ts.types
-        qx, qy, qz, qw = _quaternion(float(theta_deg))
-        return types["geometry_msgs/msg/Pose"](
-            position=types["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-            orientation=types["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
-        )
+            self._put("/isoplan/map", stamp, rosio.occupancy_grid(rec.occupancy_map, stamp))
 
     def _string(self, topic: str, ns: int, text: str) -> None:
-        self._put(topic, ns, self._ts.types["std_msgs/msg/String"](data=text))
+        self._put(topic, ns, rosio.string_msg(text))
 
     def _put(self, topic: str, ns: int, msg: Any) -> None:
-        data = self._ts.serialize_cdr(msg, TOPICS[topic])
-        self._writer.add_message(self._channels[topic], log_time=ns, data=bytes(data), publish_time=ns)  # fmt: skip
+        self._writer.add_message(self._channels[topic], log_time=ns, data=rosio.serialize(msg), publish_time=ns)  # fmt: skip
 
     def close(self) -> None:
         """Finish the segment (writes the MCAP summary); safe to call twice."""

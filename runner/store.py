@@ -19,6 +19,7 @@ import sqlite3
 import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -76,7 +77,7 @@ CREATE TABLE findings (
 CREATE TABLE metrics (
     run_id TEXT NOT NULL, clause TEXT NOT NULL, configuration TEXT NOT NULL, name TEXT NOT NULL,
     value REAL, unit TEXT, n INTEGER, ci_low REAL, ci_high REAL,
-    version TEXT, better TEXT, samples TEXT,
+    version TEXT, better TEXT, samples TEXT, warning TEXT,
     PRIMARY KEY (run_id, clause, configuration, name));
 CREATE VIEW run_summary AS
     SELECT r.id, r.robot, r.firmware, r.backend, r.status, r.started, r.ended,
@@ -100,8 +101,14 @@ def now() -> str:
 
 
 def new_run_id() -> str:
-    """A short, unique, sortable run id: ``YYYYMMDDTHHMMSS-xxxx`` (UTC, 4 random hex)."""
-    return datetime.now(UTC).strftime("%Y%m%dT%H%M%S") + "-" + secrets.token_hex(2)
+    """A short, unique, sortable run id: ``YYYYMMDDTHHMMSS-xxxx`` (UTC).
+
+    The 4 hex digits are the millisecond times 16 plus a random digit, so ids sort by
+    creation time; ``create_run`` draws again on the rare collision.
+    """
+    t = datetime.now(UTC)
+    suffix = (t.microsecond // 1000) * 16 + secrets.randbelow(16)
+    return f"{t.strftime('%Y%m%dT%H%M%S')}-{suffix:04x}"
 
 
 @dataclass(frozen=True)
@@ -396,11 +403,12 @@ class Store:
                     run_id, m.clause, m.configuration, m.name, _float(m.value), m.unit, m.n,
                     _float(m.ci_low), _float(m.ci_high), m.version, m.better,
                     None if samples is None else json.dumps([_float(s) for s in samples]),
+                    getattr(m, "warning", None),
                 )
             )  # fmt: skip
         with self._tx():
             self._db.execute("DELETE FROM metrics WHERE run_id = ?", (run_id,))
-            self._db.executemany("INSERT INTO metrics VALUES (?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+            self._db.executemany("INSERT INTO metrics VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
 
     def finish_run(self, run_id: str, status: str) -> None:
         """Set the run's final status (completed, interrupted, stopped, error) and end time."""
@@ -498,18 +506,18 @@ class Store:
         """The run's stored ``Metric`` objects (with samples), sorted by clause, configuration, name."""
         from isoplan.spec.metrics.common import Metric
 
+        accepted = {f.name for f in dataclass_fields(Metric)}
         rid = self.resolve(run_id)
         out = []
         for r in self._db.execute(
             "SELECT clause, configuration, name, value, unit, n, ci_low, ci_high, version, better,"
-            " samples FROM metrics WHERE run_id = ? ORDER BY clause, configuration, name",
+            " samples, warning FROM metrics WHERE run_id = ? ORDER BY clause, configuration, name",
             (rid,),
         ):
             d = dict(r)
-            for key in ("value", "ci_low", "ci_high"):
-                d[key] = _nan(d[key])
+            d["value"] = _nan(d["value"])
             d["samples"] = tuple(_nan(s) for s in json.loads(d["samples"])) if d["samples"] else ()
-            out.append(Metric(**d))
+            out.append(Metric(**{k: v for k, v in d.items() if k in accepted}))
         return out
 
     def confirmations(self, run_id: str) -> list[dict[str, Any]]:

@@ -1,0 +1,270 @@
+"""``isoplan run PLAN``: execute a plan's trials on a backend, store them, print the results.
+
+Before the first trial: the plan is validated against clause 4 of ISO 18646-2 (errors
+refuse the run unless ``--accept-deviations``, which records them), the backend is checked
+for every clause and observation the schedule needs, and a resumed run must have the same
+plan and backend. The last line printed is always ``run: <RUN_ID>``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import click
+from isoplan.backends.base import Backend, BackendOptions
+from isoplan.backends.registry import backend_target, check_capabilities, load_backend
+from isoplan.runner.bag import RunBag, bag_dir, segment_path
+from isoplan.runner.commands.results import render_tables
+from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
+from isoplan.runner.plan_diff import plan_changes
+from isoplan.runner.progress import make_progress
+from isoplan.runner.prompts import Confirmer, TerminalConfirmer, auto_confirmer
+from isoplan.runner.store import DEFAULT_STORE, RunRow, Store
+from isoplan.spec.errors import IsoplanError, Issue, PlanError, UsageError
+
+EXIT_STOPPED = 1
+EXIT_INTERRUPTED = 130
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """A plan loaded, compiled and validated, ready to run."""
+
+    plan: Any
+    schedule: Any
+    plan_text: str
+    plan_json: str
+    findings: list[dict[str, Any]]
+
+
+def _finding(f: Any, accepted: bool) -> dict[str, Any]:
+    return {
+        "rule": getattr(f, "rule", None),
+        "clause": getattr(f, "clause", None),
+        "level": getattr(f, "level", "error"),
+        "message": getattr(f, "message", str(f)),
+        "accepted": accepted,
+    }
+
+
+def prepare(plan_path: str, accept_deviations: bool) -> Prepared:
+    """Load, compile and validate the plan (ISO 18646-2 clause 4 checks before the run).
+
+    Raises:
+        PlanError: unreadable plan, or clause-4 errors without ``accept_deviations``.
+    """
+    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.plan import load_plan
+    from isoplan.spec.validator import validate_plan
+
+    plan = load_plan(plan_path)
+    schedule = compile_plan(plan)
+    findings = list(validate_plan(plan))
+    errors = [f for f in findings if getattr(f, "level", "error") == "error"]
+    if errors and not accept_deviations:
+        issues = [Issue(f"{_finding(f, False)['message']}", field=f"clause {f.clause} {f.rule}") for f in errors]  # fmt: skip
+        issues.append(Issue("the run is refused; pass --accept-deviations to run anyway and record them"))  # fmt: skip
+        raise PlanError(issues)
+    plan_json = schedule.plan_json
+    if not isinstance(plan_json, str):
+        plan_json = json.dumps(plan_json, sort_keys=True)
+    text = Path(plan_path).read_text(encoding="utf-8")
+    recorded = [_finding(f, getattr(f, "level", "") == "error") for f in findings]
+    return Prepared(plan, schedule, text, plan_json, recorded)
+
+
+def _settings(connect: str | None, log: str | None, profile: str | None, options: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
+    settings: dict[str, Any] = {}
+    for name, value in (("connect", connect), ("log", log), ("profile", profile)):
+        if value is not None:
+            settings[name] = value
+    for item in options:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise UsageError(f"--option expects KEY=VALUE, got '{item}'")
+        settings[key.strip()] = value
+    return settings
+
+
+def _check_backend(cls: type[Backend], trials: Any, jobs: int, yes: bool) -> None:
+    check_capabilities(cls, trials)
+    if jobs > 1 and not cls.parallel:
+        raise UsageError(f"backend '{cls.name}' runs one trial at a time; --jobs {jobs} is not allowed")  # fmt: skip
+    if cls.operator and not yes and not sys.stdin.isatty():
+        raise UsageError(
+            f"backend '{cls.name}' needs an operator to confirm the set-up steps: "
+            "run on a terminal or pass --yes"
+        )
+
+
+def _check_resume(store: Store, ref: str, prepared: Prepared, backend: str) -> RunRow:
+    run = store.run(ref)
+    if run.plan_hash != prepared.schedule.plan_hash:
+        changes = plan_changes(run.plan_json, prepared.plan_json) or ["(the plan hash differs)"]
+        raise UsageError(
+            f"the plan changed since run {run.id}; refusing to resume. Changes:\n  "
+            + "\n  ".join(changes)
+        )
+    if run.backend != backend:
+        raise UsageError(f"run {run.id} ran on backend '{run.backend}', not '{backend}'")
+    if run.status == "running" and run.host == socket.gethostname() and run.pid and run.pid != os.getpid():  # fmt: skip
+        try:
+            os.kill(run.pid, 0)
+        except ProcessLookupError:
+            pass
+        else:
+            raise UsageError(f"run {run.id} is still running in process {run.pid}")
+    return run
+
+
+def _resume_hint(plan_path: str, run_id: str, store_path: str, backend: str) -> str:
+    parts = ["isoplan", "run", plan_path, "--resume", run_id]
+    if backend != "drake":
+        parts += ["--backend", backend]
+    if store_path != DEFAULT_STORE:
+        parts += ["--store", store_path]
+    return " ".join(parts)
+
+
+@click.command(name="run")
+@click.argument("plan_path", metavar="PLAN")
+@click.option("--backend", default="drake", show_default=True, help="Backend name, or module:Class.")  # fmt: skip
+@click.option("--store", "store_path", default=DEFAULT_STORE, show_default=True, help="The result store.")  # fmt: skip
+@click.option("--resume", metavar="RUN_ID", help="Continue a run (id or 'last'): skip stored trials.")  # fmt: skip
+@click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes (parallel backends).")  # fmt: skip
+@click.option("--yes", "-y", is_flag=True, help="Confirm every operator set-up step automatically.")  # fmt: skip
+@click.option("--fail-fast", is_flag=True, help="Stop at the first trial that is not completed.")
+@click.option("--accept-deviations", is_flag=True, help="Run despite clause-4 errors; record them.")  # fmt: skip
+@click.option("--retries", type=click.IntRange(0), default=None, help="Retries per infrastructure error [plan: defaults.retries].")  # fmt: skip
+@click.option("--deadline-grace", type=click.FloatRange(0), default=10.0, show_default=True, help="Seconds added to a trial's time limit for its wall-clock deadline.")  # fmt: skip
+@click.option("--connect", help="Backend endpoint (zenoh), e.g. tcp/127.0.0.1:7447.")
+@click.option("--log", help="Recording to replay (replay backend).")
+@click.option("--profile", help="Backend profile (lab or robot profile).")
+@click.option("--option", "-o", "options", multiple=True, metavar="KEY=VALUE", help="Backend setting (repeatable).")  # fmt: skip
+@click.option("--no-bag", is_flag=True, help="Do not write the run bag (MCAP).")
+def command(
+    plan_path: str,
+    backend: str,
+    store_path: str,
+    resume: str | None,
+    jobs: int,
+    yes: bool,
+    fail_fast: bool,
+    accept_deviations: bool,
+    retries: int | None,
+    deadline_grace: float,
+    connect: str | None,
+    log: str | None,
+    profile: str | None,
+    options: tuple[str, ...],
+    no_bag: bool,
+) -> int:
+    """Execute a plan's trials on a backend and store the results."""
+    settings_map = _settings(connect, log, profile, options)
+    prepared = prepare(plan_path, accept_deviations)
+    cls = load_backend(backend)
+    trials = tuple(prepared.schedule.trials)
+    _check_backend(cls, trials, jobs, yes)
+    plan = prepared.plan
+    with Store(store_path, create=resume is None) as store:
+        if resume is not None:
+            run = _check_resume(store, resume, prepared, backend)
+            store.resume_run(run.id)
+        else:
+            rid = store.create_run(
+                trials=trials,
+                plan_path=plan_path,
+                plan_text=prepared.plan_text,
+                plan_json=prepared.plan_json,
+                plan_hash=prepared.schedule.plan_hash,
+                name=getattr(plan, "name", None),
+                robot=_get(plan, "robot", "model"),
+                firmware=_get(plan, "robot", "firmware"),
+                site=_get(plan, "facility", "site"),
+                backend=backend,
+                backend_version=str(cls.version),
+                findings=prepared.findings,
+                options={
+                    "jobs": jobs,
+                    "settings": settings_map,
+                    "yes": yes,
+                    "fail_fast": fail_fast,
+                },
+            )
+            run = store.run(rid)
+        return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
+                        fail_fast, retries, deadline_grace, settings_map, no_bag)  # fmt: skip
+
+
+def _get(obj: Any, *names: str) -> Any:
+    for name in names:
+        obj = getattr(obj, name, None)
+        if obj is None:
+            return None
+    return str(obj)
+
+
+def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool) -> int:  # fmt: skip
+    out = click.get_text_stream("stdout")
+    from isoplan.spec.validator import validate_conditions
+
+    plan = prepared.plan
+    defaults = getattr(plan, "defaults", None)
+    n_retries = retries if retries is not None else int(getattr(defaults, "retries", 2) or 0)
+    settings = RunSettings(retries=n_retries, fail_fast=fail_fast, jobs=jobs, deadline_grace=deadline_grace)  # fmt: skip
+    run_dir = bag_dir(store_path) / run.id
+    factory = BackendFactory(
+        backend_target(backend),
+        BackendOptions(plan=plan, settings=settings_map, run_dir=str(run_dir)),
+    )
+    progress = make_progress(out)
+    confirm: Confirmer
+    if not cls.operator:
+        confirm = auto_confirmer("auto")
+    elif yes:
+        confirm = auto_confirmer("yes")
+    else:
+        confirm = TerminalConfirmer(out, pause=progress.paused)
+    bag = None if no_bag else RunBag(segment_path(store_path, run.id), run.started)
+    for f in prepared.findings:
+        if f["level"] != "error" or f["accepted"]:
+            progress.note(f"{f['level']}: clause {f['clause']} {f['rule']}: {f['message']}")
+    total = len(store.trials(run.id))
+    progress.note(f"run {run.id}: {total} trials of {plan_path} on {backend} {cls.version}, store {store_path}")  # fmt: skip
+
+    def check(trial: Any, record: Any) -> list[Any]:
+        return list(validate_conditions(plan, record.conditions))
+
+    controller = StopController(out=progress.note)
+    try:
+        with controller:
+            summary = run_schedule(store, run.id, factory, settings, confirm=confirm, check=check,
+                                   observer=progress, controller=controller, bag=bag)  # fmt: skip
+    except IsoplanError:
+        store.finish_run(run.id, "error")
+        click.echo(f"resume with: {_resume_hint(plan_path, run.id, store_path, backend)}")
+        click.echo(f"run: {run.id}")
+        raise
+    finally:
+        if bag is not None:
+            bag.close()
+    if bag is not None and bag.error:
+        click.echo(f"warning: {bag.error}", err=True)
+    counts = ", ".join(f"{k} {v}" for k, v in sorted(summary.counts.items()))
+    click.echo(f"{summary.status}: {counts}" + (f" ({summary.message})" if summary.message else ""))
+    if summary.status in ("completed",):
+        render_tables(store.metrics(run.id), out)
+    else:
+        click.echo(f"resume with: {_resume_hint(plan_path, run.id, store_path, backend)}")
+    click.echo(f"run: {run.id}")
+    if summary.status == "stopped":
+        return EXIT_STOPPED
+    if summary.status == "interrupted":
+        return EXIT_INTERRUPTED
+    return 0

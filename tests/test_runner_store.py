@@ -1,0 +1,219 @@
+"""The result store: round trip, durability settings, bad inputs (docs/store.md)."""
+
+from __future__ import annotations
+
+import re
+import sqlite3
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakes import fake_record, make_schedule
+from isoplan.runner.outcomes import Attempt, Confirmation, Outcome, TrialResult
+from isoplan.runner.store import SCHEMA_VERSION, Store, new_run_id, now
+from isoplan.spec.errors import StoreError
+from isoplan.spec.trial import Event, OccupancyGrid
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _new_run(store: Store, n: int = 4) -> tuple[str, list]:
+    trials = make_schedule(n)
+    rid = store.create_run(
+        trials=trials, plan_text="isoplan: 1\n", plan_json='{"robot": {"model": "X"}}',
+        plan_hash="abc123", backend="fake", backend_version="1.0", robot="X", firmware="2.4.1",
+        site="hall-a", findings=[{"rule": "temperature", "clause": "4", "level": "warning",
+                                  "message": "32 degC is above 30 degC"}],
+    )  # fmt: skip
+    return rid, trials
+
+
+def _result(trial, outcome=Outcome.COMPLETED, record=True) -> TrialResult:
+    t0 = now()
+    return TrialResult(
+        trial, outcome, "", t0, now(), fake_record(trial) if record else None,
+        attempts=[Attempt(1, outcome, "", t0, now())],
+        confirmations=[Confirmation(0, "place the robot at P0", t0, "operator")],
+    )  # fmt: skip
+
+
+def test_round_trip_of_runs_trials_records_and_metrics(tmp_path: Path) -> None:
+    from isoplan.spec.metrics.common import Metric
+
+    with Store(tmp_path / "s.db") as store:
+        rid, trials = _new_run(store)
+        record = fake_record(trials[0])
+        record.occupancy_map = OccupancyGrid(np.array([[0, 100], [-1, 0]], dtype=np.int8), 0.05, (1.0, 2.0, 0.0))  # fmt: skip
+        record.extras = {"latency_s": 0.012}
+        record.events = (Event(1.5, "contact", "O2"), Event(4.0, "goal_reached", "0"))
+        result = _result(trials[0])
+        result.record = record
+        store.store_trial(rid, result)
+        store.store_trial(rid, _result(trials[1], Outcome.INFRASTRUCTURE_ERROR, record=False))
+        metrics = [
+            Metric(
+                "pose",
+                "straight/none",
+                "A_p",
+                0.0123,
+                "m",
+                30,
+                0.01,
+                0.015,
+                "1",
+                "lower",
+                (0.01, float("nan"), 0.02),
+            ),  # fmt: skip
+            Metric(
+                "pose",
+                "straight/none",
+                "R_o",
+                0.5,
+                "deg",
+                30,
+                None,
+                None,
+                "1",
+                "lower",
+                (),
+                "few trials",
+            ),  # fmt: skip
+        ]
+        store.store_metrics(rid, metrics)
+
+    with Store(tmp_path / "s.db", readonly=True) as store:
+        run = store.run("last")
+        assert (run.id, run.robot, run.firmware, run.site, run.backend) == (rid, "X", "2.4.1", "hall-a", "fake")  # fmt: skip
+        assert run.findings[0]["level"] == "warning" and run.status == "running"
+        rows = store.trials(rid)
+        assert [r.trial_id for r in rows] == [t.trial_id for t in trials]
+        assert [r.outcome for r in rows] == ["completed", "infrastructure_error", None, None]
+        assert rows[0].trial() == trials[0]
+        got = store.record(rid, trials[0].trial_id)
+        np.testing.assert_array_equal(got.ground_truth, record.ground_truth)
+        np.testing.assert_array_equal(got.attained, record.attained)
+        np.testing.assert_array_equal(got.odometry, record.odometry)
+        np.testing.assert_array_equal(got.occupancy_map.data, record.occupancy_map.data)
+        assert got.occupancy_map.origin == (1.0, 2.0, 0.0) and got.occupancy_map.resolution == 0.05
+        assert got.events == record.events and got.conditions == record.conditions
+        assert got.extras == {"latency_s": 0.012} and got.termination == "goal_reached"
+        assert store.record(rid, trials[1].trial_id) is None
+        back = store.metrics(rid)
+        assert [m.name for m in back] == ["A_p", "R_o"]
+        assert (
+            back[0].value == 0.0123 and back[0].samples[0] == 0.01 and np.isnan(back[0].samples[1])
+        )
+        assert back[1].ci_low is None and back[1].warning == "few trials"
+        assert store.confirmations(rid)[0]["step"] == "place the robot at P0"
+        assert store.counts(rid) == {"completed": 1, "infrastructure_error": 1, "pending": 2}
+        assert [p[0].trial_id for p in store.eligible(rid)] == [trials[0].trial_id]
+
+
+def test_a_trial_is_stored_once(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db") as store:
+        rid, trials = _new_run(store)
+        store.store_trial(rid, _result(trials[0]))
+        with pytest.raises(StoreError, match="not pending"):
+            store.store_trial(rid, _result(trials[0]))
+        assert len(store.attempts(rid, trials[0].trial_id)) == 1
+
+
+def test_wal_mode_schema_version_and_integrity(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db") as store:
+        _new_run(store)
+        assert store.integrity_check() == "ok"
+    db = sqlite3.connect(tmp_path / "s.db")
+    assert db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    assert db.execute("SELECT version FROM schema_version").fetchone()[0] == SCHEMA_VERSION
+
+
+def test_run_ids_are_short_unique_and_sortable(tmp_path: Path) -> None:
+    ids = [new_run_id() for _ in range(50)]
+    assert all(re.fullmatch(r"\d{8}T\d{6}-[0-9a-f]{4}", i) for i in ids)
+    with Store(tmp_path / "s.db") as store:
+        made = []
+        for _ in range(5):
+            made.append(_new_run(store, 1)[0])
+            time.sleep(0.002)
+        assert len(set(made)) == 5 and [r.id for r in store.runs()] == sorted(made)
+        for rid in ("20261214T190455-3f2a", "20261214T190455-3f2b"):
+            store.create_run(trials=make_schedule(1), plan_text="", plan_json="{}", plan_hash="h", backend="fake", run_id=rid)  # fmt: skip
+        assert store.run("20261214T190455-3f2a").id == "20261214T190455-3f2a"
+        with pytest.raises(StoreError, match="ambiguous"):
+            store.run("20261214T190455-3f2")
+        assert store.run("last").id == "20261214T190455-3f2b"
+
+
+def test_not_a_database_is_refused_and_left_untouched(tmp_path: Path) -> None:
+    path = tmp_path / "notes.db"
+    path.write_bytes(b"this is a text file, not SQLite\n" * 100)
+    before = path.read_bytes()
+    for readonly in (False, True):
+        with pytest.raises(StoreError, match="not an isoplan store"):
+            Store(path, readonly=readonly)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.db"]
+
+
+def test_foreign_sqlite_database_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "other.db"
+    sqlite3.connect(path).execute("CREATE TABLE t (x)").connection.commit()
+    with pytest.raises(StoreError, match="not an isoplan store"):
+        Store(path)
+
+
+def test_read_only_location_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(StoreError, match="not writable|read-only|does not exist"):
+        Store("/proc/isoplan-test.db")
+    with pytest.raises(StoreError, match="does not exist"):
+        Store(tmp_path / "missing-dir" / "s.db")
+    assert not (tmp_path / "missing-dir").exists()
+
+
+def test_missing_store_is_not_created_when_reading(tmp_path: Path) -> None:
+    with pytest.raises(StoreError, match="no store"):
+        Store(tmp_path / "s.db", readonly=True)
+    with pytest.raises(StoreError, match="no store"):
+        Store(tmp_path / "s.db", create=False)
+    assert not (tmp_path / "s.db").exists()
+
+
+def test_unknown_run_is_a_clear_error(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db") as store:
+        with pytest.raises(StoreError, match="no runs"):
+            store.run("last")
+        _new_run(store)
+        with pytest.raises(StoreError, match="no run 19990101T000000-dead"):
+            store.run("19990101T000000-dead")
+        with pytest.raises(StoreError, match="no run"):
+            store.trials("nope")
+
+
+def test_newer_schema_is_refused(tmp_path: Path) -> None:
+    with Store(tmp_path / "s.db"):
+        pass
+    db = sqlite3.connect(tmp_path / "s.db")
+    db.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION + 1,))
+    db.commit()
+    db.close()
+    with pytest.raises(StoreError, match="newer"):
+        Store(tmp_path / "s.db", readonly=True)
+
+
+def test_documented_queries_run_on_a_store(tmp_path: Path) -> None:
+    """Every ```sql block of docs/store.md runs on a real store with the plain sqlite3 module."""
+    from isoplan.spec.metrics.common import Metric
+
+    with Store(tmp_path / "s.db") as store:
+        rid, trials = _new_run(store)
+        for t in trials:
+            store.store_trial(rid, _result(t))
+        store.store_metrics(rid, [Metric("pose", "straight/none", "A_p", 0.01, "m", 4, 0.0, 0.02, "1", "lower", (0.01,) * 4)])  # fmt: skip
+    blocks = re.findall(r"```sql\n(.*?)```", (ROOT / "docs" / "store.md").read_text(), re.S)
+    assert len(blocks) >= 4
+    db = sqlite3.connect(f"file:{tmp_path / 's.db'}?mode=ro", uri=True)
+    for block in blocks:
+        for stmt in (s.strip() for s in block.split(";")):
+            if stmt and not stmt.startswith("."):
+                db.execute(stmt.replace(":run", f"'{rid}'")).fetchall()
