@@ -1,0 +1,757 @@
+"""The simulated differential-drive robot: plant, sensors, localisation and controller.
+
+One ``RobotCore.tick()`` is one plant step (``plant_rate``); slower tasks (controller,
+LiDAR, landmarks, map, measurement system) run on tick counters inside it, so the Drake
+diagram needs a single periodic event (event count dominates the cost, see the shared
+tech notes). The Drake wrapper (``system.py``) calls ``tick()`` from its discrete update
+and feeds SceneGraph contact/clearance results back through ``report_distances``.
+
+Physics (per step): wheel-speed commands -> first-order motor lag whose time constant grows
+with total mass -> acceleration limit ``max_accel * m_robot / (m_robot + load)`` -> ground
+speed with wheel-radius errors, tyre deflection under load and slip -> exact arc
+integration. Sensors: quantised noisy encoders, a biased noisy gyro, the analytic LiDAR.
+Localisation (ISO 18646-2 5.3, landmarks as external equipment): wheel-inertial odometry
+(encoder distance, gyro heading) in an EKF, corrected by range-bearing observations of the
+facility's landmarks when the firmware profile fuses them; odometry only otherwise.
+Controller: pure pursuit along the route, a braking profile into stop goals, in-place
+alignment to the goal heading and settling (clause 5), pass-through within a radius
+(clause 8), an obstacle watch of the path envelope (clauses 6, 7, 9) and replanning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from isoplan.backends.drake.lidar import Lidar
+from isoplan.backends.drake.noise import NormalStream, streams
+from isoplan.backends.drake.robot import SimSetup
+from isoplan.backends.drake.world import World, points_in_rectangles
+from isoplan.spec.trial import Event, Pose2
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap(a: float) -> float:
+    """Angle wrapped into (-pi, pi]."""
+    a = math.fmod(a + math.pi, TWO_PI)
+    if a <= 0.0:
+        a += TWO_PI
+    return a - math.pi
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    """A vertex of the route: position, heading to align to at a stop (rad) and goal index."""
+
+    x: float
+    y: float
+    yaw: float | None = None
+    stop: bool = False
+    goal: int | None = None
+    radius: float = 0.1
+
+
+Planner = Callable[[tuple[float, float, float], Waypoint, np.ndarray], "PlanResult"]
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """A planner's answer: a list of (x, y) vertices from start to goal, or a refusal."""
+
+    path: tuple[tuple[float, float], ...] | None
+    reason: str = ""
+
+
+@dataclass
+class Behaviour:
+    """What the firmware does besides following the route (per clause)."""
+
+    watch: bool = False
+    """Watch the path envelope with the LiDAR and stop for anything in it (6, 7, 9)."""
+    replan: bool = False
+    """After stopping for an obstacle, plan around it (7, 9); else the trial ends (6)."""
+    plan_at_start: bool = False
+    """Plan the route from the first scan before moving (7, 9)."""
+    envelope_margin: float = 0.05
+    """m added to each side of the footprint in the obstacle watch."""
+    mapping: bool = False
+    """Build the occupancy grid from the LiDAR at the estimated pose (10)."""
+    max_replans: int = 6
+
+
+@dataclass
+class Recorder:
+    """Samples collected during a run (lists of tuples; converted to arrays at the end)."""
+
+    ground_truth: list[tuple[float, float, float, float]] = field(default_factory=list)
+    odometry: list[tuple[float, float, float, float]] = field(default_factory=list)
+    events: list[Event] = field(default_factory=list)
+
+
+class RobotCore:
+    """The robot model stepped at the plant rate; all randomness from the trial seed."""
+
+    def __init__(
+        self,
+        setup: SimSetup,
+        *,
+        start: Pose2,
+        footprint: tuple[float, float],
+        speed: float,
+        load_kg: float,
+        seed: int,
+        world: World | None = None,
+        behaviour: Behaviour | None = None,
+        planner: Planner | None = None,
+        mapper: object | None = None,
+    ) -> None:
+        s = setup.settings
+        prof = s.robot_profile()
+        self.setup = setup
+        self.settings = s
+        self.profile = prof
+        self.behaviour = behaviour or Behaviour()
+        self.world = world or World(())
+        self.planner = planner
+        self.mapper = mapper
+        rng = streams(
+            seed, ("hardware", "plant", "sensors", "lidar", "landmarks", "measure", "placement")
+        )
+        self._plant_noise = NormalStream(rng["plant"], 2)
+        self._sensor_noise = NormalStream(rng["sensors"], 3)
+        self._lidar_rng = rng["lidar"]
+        self._landmark_noise = NormalStream(rng["landmarks"], 2, chunk=512)
+        self._measure_noise = NormalStream(rng["measure"], 3)
+        hw = rng["hardware"].standard_normal(2)
+        pl = rng["placement"].standard_normal(3)
+
+        self.dt = 1.0 / s.plant_rate
+        self.length, self.width = float(footprint[0]), float(footprint[1])
+        self.speed = float(speed)
+        robot = setup.robot
+        m_total = robot.mass + max(load_kg, 0.0)
+        mass_ratio = m_total / robot.mass
+        load_share = load_kg / robot.rated_load if robot.rated_load > 0 else 0.0
+        # Hardware: true geometry (fixed errors + per-trial spread, tyre deflection by load).
+        r0 = s.wheel_radius
+        track0 = s.track if s.track is not None else 0.85 * robot.width
+        squash = 1.0 - s.tyre_deflection * load_share
+        self.r_left = r0 * (1.0 + s.wheel_radius_error_left + s.wheel_error_spread * hw[0]) * squash
+        self.r_right = (
+            r0 * (1.0 + s.wheel_radius_error_right + s.wheel_error_spread * hw[1]) * squash
+        )
+        self.track_true = track0 * (1.0 + s.track_error)
+        # Firmware: nominal geometry (with the profile's calibration error).
+        self.r_fw = r0 * (1.0 + prof.odometry_scale_error)
+        self.track_fw = track0
+        self.tau = s.motor_lag * mass_ratio
+        self.a_max = s.max_accel / mass_ratio
+        self.alpha_max = self.a_max / r0
+        self.w_max = math.radians(s.max_angular_speed)
+        # Firmware braking assumes the rated load (it does not weigh its payload).
+        self.a_brake = (
+            prof.brake_fraction * s.max_accel * robot.mass / (robot.mass + robot.rated_load)
+        )
+        self.slip0 = s.slip
+        self.slip_k = s.slip_per_accel
+        self.slip_sd = s.slip_noise
+        self.ticks_per_rad = s.encoder_ticks / TWO_PI
+        self.enc_sd = s.encoder_noise
+        self.gyro_sd = math.radians(s.gyro_noise)
+        self.gyro_bias = math.radians(s.gyro_bias)
+
+        # True state: placement error around P0 (the operator places the robot).
+        x0, y0, th0 = float(start[0]), float(start[1]), math.radians(start[2])
+        self.x = x0 + s.placement_error * pl[0]
+        self.y = y0 + s.placement_error * pl[1]
+        self.th = th0 + math.radians(s.placement_yaw_error) * pl[2]
+        self.wl = 0.0
+        self.wr = 0.0
+        self.v = 0.0
+        self.om = 0.0
+        self.phi_l = 0.0
+        self.phi_r = 0.0
+        self.enc_l = 0
+        self.enc_r = 0
+        # Estimate (EKF): starts where the robot is told it stands (P0).
+        self.xe, self.ye, self.the = x0, y0, th0
+        pv = s.placement_error**2
+        self.P = [pv, 0.0, 0.0, pv, 0.0, math.radians(s.placement_yaw_error) ** 2]
+        self.ve = 0.0
+        self.ome = 0.0
+        self.turning = False
+        # Commands.
+        self.v_ref = 0.0
+        self.w_ref = 0.0
+        self.v_cmd = 0.0
+        self.w_cmd = 0.0
+        self.cmd_l = 0.0
+        self.cmd_r = 0.0
+
+        # Rates as tick divisors.
+        self.k = 0
+        self.t = 0.0
+        self.ctrl_div = max(1, round(s.plant_rate / s.controller_rate))
+        self.lidar_div = max(1, round(s.plant_rate / s.lidar.rate))
+        self.lm_div = max(self.lidar_div, round(s.plant_rate / prof.landmark_rate))
+        self.contact_div = max(1, round(s.plant_rate / s.contact_rate))
+        self.odom_div = max(1, round(s.plant_rate / 50.0))
+        self.gt_period = 1.0 / setup.facility.rate
+        self.gt_next = 0.0
+        self.gt_sd_xy = setup.facility.position_accuracy / 2.0
+        self.gt_sd_th = setup.facility.orientation_accuracy / 2.0
+
+        lid = s.lidar
+        self.lidar = Lidar(lid.beams, lid.field_of_view, lid.range, lid.min_range)
+        self.cut = self.world.plane_cut(lid.mount_height, lid.min_reflectivity)
+        self.landmarks = (
+            [(lm.x, lm.y) for lm in setup.facility.landmarks] if prof.landmark_fusion else []
+        )
+        self.lidar_on = (not self.cut.empty) or bool(self.landmarks) or self.behaviour.mapping
+        self.last_scan: np.ndarray | None = None
+        self.known_points = np.zeros((0, 2))
+        self._known_keys: set[tuple[int, int]] = set()
+
+        # Mission.
+        self.route: list[Waypoint] = []
+        self.anchor = (self.xe, self.ye)
+        self.wp = 0
+        self.phase = "plan" if self.behaviour.plan_at_start else "idle"
+        self.phase_t = 0.0
+        self.replans = 0
+        self.finished = False
+        self.termination = ""
+        self.final_goal: Waypoint | None = None
+        self._stopped_sent = False
+        self.min_clearance = math.inf
+        self.contacts: set[str] = set()
+        self.detection: dict[str, float] | None = None
+        self.settle_time = s.settle_time
+        self.rec = Recorder()
+        self._record_ground_truth(0.0, self.x, self.y, self.th)
+        self.rec.odometry.append((0.0, self.xe, self.ye, math.degrees(self.the)))
+
+    # ----------------------------------------------------------------- mission
+    def set_route(self, route: list[Waypoint], *, final: Waypoint | None = None) -> None:
+        """Follow ``route`` from the current estimated pose (replaces any previous route)."""
+        self.route = list(route)
+        self.final_goal = final or (route[-1] if route else None)
+        self.wp = 0
+        self.anchor = (self.xe, self.ye)
+        self._stopped_sent = False
+        if self.phase not in ("plan",):
+            self.phase = "drive" if route else "idle"
+            self.phase_t = self.t
+
+    def event(self, kind: str, detail: str = "") -> None:
+        self.rec.events.append(Event(t=round(self.t, 6), kind=kind, detail=detail))
+
+    def finish(self, termination: str) -> None:
+        if not self.finished:
+            self.finished = True
+            self.termination = termination
+
+    # ----------------------------------------------------------------- tick
+    def tick(self) -> None:
+        """Advance one plant step of ``dt`` seconds."""
+        k = self.k
+        if k % self.ctrl_div == 0:
+            self._control()
+        self._plant()
+        self.k = k + 1
+        self.t = self.k * self.dt
+        if self.lidar_on and k % self.lidar_div == 0:
+            self._perceive(k % self.lm_div == 0)
+        if self.k % self.odom_div == 0:
+            self.rec.odometry.append((self.t, self.xe, self.ye, math.degrees(self.the)))
+
+    def contact_due(self) -> bool:
+        return self.k % self.contact_div == 0 and bool(self.world.solids)
+
+    def report_distances(self, distances: list[tuple[int, float]]) -> None:
+        """SceneGraph results: (solid index, signed distance m) for nearby solids."""
+        for i, d in distances:
+            if d < self.min_clearance:
+                self.min_clearance = d
+            if d <= 0.0:
+                sid = self.world.ids[i]
+                if sid not in self.contacts:
+                    self.contacts.add(sid)
+                    self.event("contact", sid)
+                    # The bumper halts the robot at once.
+                    self.wl = self.wr = self.cmd_l = self.cmd_r = 0.0
+                    self.v_cmd = self.w_cmd = 0.0
+                    if self.phase != "halt":
+                        self._halt("contact")
+
+    # ----------------------------------------------------------------- plant
+    def _plant(self) -> None:
+        dt = self.dt
+        # Motor lag and the mass-dependent acceleration limit.
+        lim = self.alpha_max * dt
+        gain = min(1.0, dt / self.tau)
+        dl = (self.cmd_l - self.wl) * gain
+        dr = (self.cmd_r - self.wr) * gain
+        dl = lim if dl > lim else (-lim if dl < -lim else dl)
+        dr = lim if dr > lim else (-lim if dr < -lim else dr)
+        self.wl += dl
+        self.wr += dr
+        self.phi_l += self.wl * dt
+        self.phi_r += self.wr * dt
+        # Ground contact: true radii, slip growing with acceleration.
+        n = self._plant_noise.row()
+        acc_l = abs(dl) * self.r_left / dt
+        acc_r = abs(dr) * self.r_right / dt
+        vl = self.wl * self.r_left * (1.0 - self.slip0 - self.slip_k * acc_l - self.slip_sd * n[0])
+        vr = self.wr * self.r_right * (1.0 - self.slip0 - self.slip_k * acc_r - self.slip_sd * n[1])
+        v = 0.5 * (vl + vr)
+        om = (vr - vl) / self.track_true
+        x0, y0, th0 = self.x, self.y, self.th
+        mid = th0 + 0.5 * om * dt
+        self.x = x0 + v * dt * math.cos(mid)
+        self.y = y0 + v * dt * math.sin(mid)
+        self.th = th0 + om * dt
+        self.v, self.om = v, om
+        # Measurement system (clause 5.3): true pose at its own rate, with its noise.
+        t1 = (self.k + 1) * dt
+        while self.gt_next <= t1 + 1e-9:
+            f = (self.gt_next - self.t) / dt
+            self._record_ground_truth(
+                self.gt_next,
+                x0 + f * (self.x - x0),
+                y0 + f * (self.y - y0),
+                th0 + f * (self.th - th0),
+            )
+        # Encoders (wheel rotation, slip unseen) and gyro -> odometry -> EKF predict.
+        s = self._sensor_noise.row()
+        el = int(math.floor(self.phi_l * self.ticks_per_rad + self.enc_sd * s[0]))
+        er = int(math.floor(self.phi_r * self.ticks_per_rad + self.enc_sd * s[1]))
+        dsl = (el - self.enc_l) / self.ticks_per_rad * self.r_fw
+        dsr = (er - self.enc_r) / self.ticks_per_rad * self.r_fw
+        self.enc_l, self.enc_r = el, er
+        ds = 0.5 * (dsl + dsr)
+        dth = (om + self.gyro_bias + self.gyro_sd * s[2]) * dt
+        self._predict(ds, dth)
+        self.ve = ds / dt
+        self.ome = dth / dt
+
+    def _record_ground_truth(self, t: float, x: float, y: float, th: float) -> None:
+        n = self._measure_noise.row()
+        self.rec.ground_truth.append(
+            (
+                t,
+                x + self.gt_sd_xy * n[0],
+                y + self.gt_sd_xy * n[1],
+                math.degrees(wrap(th)) + self.gt_sd_th * n[2],
+            )
+        )
+        self.gt_next = t + self.gt_period
+
+    # ----------------------------------------------------------------- localisation
+    def _predict(self, ds: float, dth: float) -> None:
+        mid = self.the + 0.5 * dth
+        c, s = math.cos(mid), math.sin(mid)
+        self.xe += ds * c
+        self.ye += ds * s
+        self.the = wrap(self.the + dth)
+        if ds == 0.0 and dth == 0.0:
+            return
+        # P = F P F' + Q, F = [[1,0,-ds s],[0,1,ds c],[0,0,1]]; P packed (xx,xy,xt,yy,yt,tt).
+        pxx, pxy, pxt, pyy, pyt, ptt = self.P
+        a, b = -ds * s, ds * c
+        nxt = pxt + a * ptt
+        nyt = pyt + b * ptt
+        qd = (0.01 * ds) ** 2 + 1e-9
+        qt = (0.002 * dth) ** 2 + (self.gyro_sd * self.dt) ** 2
+        self.P = [
+            pxx + 2 * a * pxt + a * a * ptt + qd * c * c,
+            pxy + a * pyt + b * pxt + a * b * ptt + qd * c * s,
+            nxt,
+            pyy + 2 * b * pyt + b * b * ptt + qd * s * s,
+            nyt,
+            ptt + qt,
+        ]
+
+    def _landmark_update(self, ranges: np.ndarray) -> None:
+        prof = self.profile
+        max_r = self.settings.lidar.range
+        sr = prof.landmark_range_noise
+        sb = math.radians(prof.landmark_bearing_noise)
+        angles = self.lidar.angles
+        n_beams = len(angles)
+        for lx, ly in self.landmarks:
+            dx, dy = lx - self.x, ly - self.y
+            rng = math.hypot(dx, dy)
+            if rng > max_r or rng < 0.2:
+                continue
+            bearing = wrap(math.atan2(dy, dx) - self.th)
+            if self.settings.lidar.field_of_view < 360.0 and abs(bearing) > math.radians(
+                self.settings.lidar.field_of_view / 2
+            ):
+                continue
+            beam = int(np.argmin(np.abs(angles - bearing))) % n_beams
+            if ranges[beam] < rng - 0.1:
+                continue  # occluded
+            nz = self._landmark_noise.row()
+            z_r = rng + prof.landmark_bias + sr * nz[0]
+            z_b = bearing + sb * nz[1]
+            self._ekf_range_bearing(lx, ly, z_r, z_b, sr, sb)
+
+    def _ekf_range_bearing(
+        self, lx: float, ly: float, z_r: float, z_b: float, sr: float, sb: float
+    ) -> None:
+        dx, dy = lx - self.xe, ly - self.ye
+        q = dx * dx + dy * dy
+        r = math.sqrt(q)
+        if r < 1e-6:
+            return
+        hr = (-dx / r, -dy / r, 0.0)
+        hb = (dy / q, -dx / q, -1.0)
+        pxx, pxy, pxt, pyy, pyt, ptt = self.P
+        P = ((pxx, pxy, pxt), (pxy, pyy, pyt), (pxt, pyt, ptt))
+        ph_r = [P[i][0] * hr[0] + P[i][1] * hr[1] + P[i][2] * hr[2] for i in range(3)]
+        ph_b = [P[i][0] * hb[0] + P[i][1] * hb[1] + P[i][2] * hb[2] for i in range(3)]
+        s11 = hr[0] * ph_r[0] + hr[1] * ph_r[1] + hr[2] * ph_r[2] + max(sr, 1e-4) ** 2
+        s12 = hr[0] * ph_b[0] + hr[1] * ph_b[1] + hr[2] * ph_b[2]
+        s22 = hb[0] * ph_b[0] + hb[1] * ph_b[1] + hb[2] * ph_b[2] + max(sb, 1e-5) ** 2
+        det = s11 * s22 - s12 * s12
+        if det <= 0:
+            return
+        i11, i12, i22 = s22 / det, -s12 / det, s11 / det
+        innov_r = z_r - r
+        innov_b = wrap(z_b - wrap(math.atan2(dy, dx) - self.the))
+        if innov_r * innov_r * i11 + 2 * innov_r * innov_b * i12 + innov_b * innov_b * i22 > 25.0:
+            return  # gate: reject outliers (5-sigma)
+        K = [(ph_r[i] * i11 + ph_b[i] * i12, ph_r[i] * i12 + ph_b[i] * i22) for i in range(3)]
+        self.xe += K[0][0] * innov_r + K[0][1] * innov_b
+        self.ye += K[1][0] * innov_r + K[1][1] * innov_b
+        self.the = wrap(self.the + K[2][0] * innov_r + K[2][1] * innov_b)
+        # P = P - K S K' = P - K (H P)
+        new = [
+            [P[i][j] - K[i][0] * ph_r[j] - K[i][1] * ph_b[j] for j in range(3)] for i in range(3)
+        ]
+        self.P = [new[0][0], new[0][1], new[0][2], new[1][1], new[1][2], new[2][2]]
+
+    # ----------------------------------------------------------------- perception
+    def _perceive(self, landmarks_due: bool) -> None:
+        ranges = self.lidar.scan(self.cut, self.x, self.y, self.th)
+        if self.settings.lidar.range_noise > 0:
+            noise = self._lidar_rng.standard_normal(len(ranges))
+            ranges = ranges + self.settings.lidar.range_noise * noise
+        self.last_scan = ranges
+        if landmarks_due and self.landmarks:
+            self._landmark_update(ranges)
+        b = self.behaviour
+        if b.watch or b.replan or b.plan_at_start or b.mapping:
+            pts = self.lidar.points(ranges, self.xe, self.ye, self.the)
+            if b.replan or b.plan_at_start:
+                self._remember(pts)
+            if b.mapping and self.mapper is not None:
+                self.mapper.insert(ranges, self.lidar.angles, self.xe, self.ye, self.the)
+            if b.watch and self.phase == "drive" and len(pts):
+                self._watch(pts)
+
+    def _remember(self, pts: np.ndarray) -> None:
+        if not len(pts):
+            return
+        keys = np.floor(pts / 0.02).astype(np.int64)
+        new = []
+        for i, key in enumerate(map(tuple, keys.tolist())):
+            if key not in self._known_keys:
+                self._known_keys.add(key)
+                new.append(i)
+        if new:
+            self.known_points = np.vstack([self.known_points, pts[new]])
+
+    def _watch(self, pts: np.ndarray) -> None:
+        """Stop when a LiDAR return enters the path envelope ahead (clause 6)."""
+        v = max(self.ve, 0.0)
+        reach = v * v / (2.0 * self.a_brake) + v * (self.ctrl_div + self.lidar_div) * self.dt
+        reach += self.settings.safety_distance
+        poses = self._route_ahead(reach)
+        hl = self.length / 2.0
+        near = pts[
+            (pts[:, 0] - self.xe) ** 2 + (pts[:, 1] - self.ye) ** 2 < (reach + hl + self.width) ** 2
+        ]
+        if not len(near):
+            return
+        hit = points_in_rectangles(
+            near, poses, hl, self.width / 2.0 + self.behaviour.envelope_margin
+        )
+        if hit.any():
+            if self.detection is None:
+                self.detection = {"t": self.t, "x": self.x, "y": self.y, "speed": self.v}
+            self._halt("obstacle")
+
+    def _route_ahead(self, reach: float) -> np.ndarray:
+        """Poses (x, y, yaw) every 0.1 m along the route from the robot, ``reach`` m ahead."""
+        out = [(self.xe, self.ye, self.the)]
+        px, py = self.xe, self.ye
+        left = reach + self.length / 2.0
+        for i in range(self.wp, len(self.route)):
+            w = self.route[i]
+            dx, dy = w.x - px, w.y - py
+            seg = math.hypot(dx, dy)
+            if seg < 1e-9:
+                continue
+            yaw = math.atan2(dy, dx)
+            n = int(min(seg, left) / 0.1) + 1
+            for j in range(1, n + 1):
+                f = min(j * 0.1, seg, left)
+                out.append((px + dx / seg * f, py + dy / seg * f, yaw))
+            left -= seg
+            px, py = w.x, w.y
+            if left <= 0 or w.stop:
+                break
+        return np.array(out)
+
+    # ----------------------------------------------------------------- control
+    def _halt(self, reason: str) -> None:
+        self.phase = "halt"
+        self.phase_t = self.t
+        self.halt_reason = reason
+        self.v_ref = self.w_ref = 0.0
+        self.v_cmd = self.w_cmd = 0.0
+        self._set_wheels(0.0, 0.0)
+
+    def _set_wheels(self, v: float, w: float) -> None:
+        half = 0.5 * self.track_fw
+        self.cmd_l = (v - w * half) / self.r_fw
+        self.cmd_r = (v + w * half) / self.r_fw
+
+    def _control(self) -> None:
+        phase = self.phase
+        if self.finished:
+            self._set_wheels(0.0, 0.0)
+            return
+        if phase == "plan":
+            self._plan()
+        elif phase == "drive":
+            self._drive()
+        elif phase == "align":
+            self._align()
+        elif phase == "settle":
+            self._settle()
+        elif phase == "halt":
+            self._halted()
+        else:
+            self.v_ref = self.w_ref = 0.0
+        self._shape()
+
+    def _shape(self) -> None:
+        tc = self.ctrl_div * self.dt
+        dv = self.a_brake * tc
+        if self.v_ref >= self.v_cmd:
+            self.v_cmd = min(self.v_ref, self.v_cmd + dv)
+        else:
+            self.v_cmd = max(self.v_ref, self.v_cmd - 2.0 * dv)
+        dw = 3.0 * tc
+        self.w_cmd = (
+            min(self.w_ref, self.w_cmd + dw)
+            if self.w_ref >= self.w_cmd
+            else max(self.w_ref, self.w_cmd - dw)
+        )
+        self._set_wheels(self.v_cmd, self.w_cmd)
+
+    def _plan(self) -> None:
+        self.v_ref = self.w_ref = 0.0
+        if self.k == 0 and self.lidar_on:
+            self._perceive(True)
+        goal = self.final_goal
+        if goal is None or self.planner is None:
+            self.phase = "drive"
+            return
+        result = self.planner((self.xe, self.ye, self.the), goal, self.known_points)
+        if result.path is None:
+            self.event("aborted_by_robot", result.reason or "no path")
+            self.finish("aborted_by_robot")
+            return
+        if self.replans:
+            self.event("replanned", str(self.replans))
+        route = [Waypoint(x, y, radius=0.15) for x, y in result.path[1:-1]]
+        route.append(goal)
+        self.phase = "drive"
+        self.set_route(route, final=goal)
+
+    def _halted(self) -> None:
+        self.v_ref = self.w_ref = 0.0
+        at_rest = abs(self.ve) < 0.003 and abs(self.wl) + abs(self.wr) < 0.05
+        if not at_rest:
+            self.phase_t = self.t
+            return
+        if self.t - self.phase_t < 0.5:
+            return
+        if self.halt_reason == "obstacle" and self.behaviour.replan:
+            self.replans += 1
+            if self.replans > self.behaviour.max_replans:
+                self.event("aborted_by_robot", "too many replans")
+                self.finish("aborted_by_robot")
+                return
+            self.phase = "plan"
+            return
+        if not self._stopped_sent:
+            self._stopped_sent = True
+            self.event(
+                "stopped",
+                str(self.route[self.wp].goal if self.route and self.wp < len(self.route) else ""),
+            )
+        if self.t - self.phase_t >= 1.0:
+            self.finish("stopped")
+
+    def _drive(self) -> None:
+        prof = self.profile
+        if self.wp >= len(self.route):
+            self.phase = "idle"
+            return
+        w = self.route[self.wp]
+        ax, ay = (
+            self.anchor if self.wp == 0 else (self.route[self.wp - 1].x, self.route[self.wp - 1].y)
+        )
+        xe, ye, the = self.xe, self.ye, self.the
+        sx, sy = w.x - ax, w.y - ay
+        seg = math.hypot(sx, sy)
+        ux, uy = (sx / seg, sy / seg) if seg > 1e-9 else (math.cos(the), math.sin(the))
+        dxg, dyg = w.x - xe, w.y - ye
+        dist = math.hypot(dxg, dyg)
+        along = dxg * ux + dyg * uy
+        stop = w.stop or self.wp == len(self.route) - 1
+        if stop:
+            if dist < prof.goal_tolerance_xy or along <= 0.0:
+                self.v_ref = self.w_ref = 0.0
+                self.v_cmd = 0.0
+                self.phase = "align"
+                self.phase_t = self.t
+                return
+        elif dist < w.radius or along <= 0.0:
+            if w.goal is not None:
+                self.event("goal_reached", str(w.goal))
+            self.wp += 1
+            self._drive()
+            return
+        # Remaining distance to the next stop and the corner speed limit.
+        rem = dist
+        v_lim = self.speed
+        if not stop:
+            px, py = w.x, w.y
+            prev_u = (ux, uy)
+            corner_d = dist
+            for i in range(self.wp + 1, len(self.route)):
+                nx = self.route[i]
+                lx, ly = nx.x - px, nx.y - py
+                ln = math.hypot(lx, ly)
+                if ln < 1e-9:
+                    continue
+                cosang = (prev_u[0] * lx + prev_u[1] * ly) / ln
+                if i == self.wp + 1:
+                    turn = math.acos(max(-1.0, min(1.0, cosang)))
+                    v_corner = self.speed * max(0.2, 1.0 - turn / math.pi * 1.5)
+                    v_lim = min(v_lim, math.sqrt(v_corner**2 + 2 * self.a_brake * corner_d))
+                rem += ln
+                if nx.stop or i == len(self.route) - 1:
+                    break
+                prev_u = (lx / ln, ly / ln)
+                px, py = nx.x, nx.y
+        # The firmware anticipates its nominal motor lag when braking into a stop.
+        rem_eff = max(0.0, rem - max(self.ve, 0.0) * self.settings.motor_lag)
+        v = min(
+            v_lim,
+            math.sqrt(2.0 * self.a_brake * rem_eff),
+            prof.approach_gain * rem_eff + prof.creep_speed,
+        )
+        v = max(v, prof.creep_speed)
+        # Pure pursuit on the route: look-ahead point beyond the projection onto the segment.
+        proj = max(0.0, min(seg, (xe - ax) * ux + (ye - ay) * uy))
+        look = prof.lookahead
+        target_along = proj + look
+        if target_along <= seg or stop:
+            # Into a stop goal the look-ahead runs on along the segment's line, so the
+            # robot arrives parallel to the path instead of turning onto the point.
+            lx, ly = ax + ux * target_along, ay + uy * target_along
+        else:
+            lx, ly = self._point_beyond(target_along - seg)
+        alpha = wrap(math.atan2(ly - ye, lx - xe) - the)
+        if (
+            not self.turning
+            and abs(alpha) > math.radians(45.0)
+            and dist > prof.goal_tolerance_xy * 3
+        ):
+            self.turning = True
+        if self.turning:
+            # Turn in place onto the path first (hysteresis: until within 3 degrees).
+            if abs(alpha) < math.radians(3.0) and abs(self.ome) < 0.05:
+                self.turning = False
+            else:
+                self.v_ref = 0.0
+                self.w_ref = self._turn_rate(alpha)
+                return
+        ld = max(math.hypot(lx - xe, ly - ye), 1e-3)
+        self.v_ref = v
+        self.w_ref = max(-self.w_max, min(self.w_max, 2.0 * v * math.sin(alpha) / ld))
+
+    def _point_beyond(self, extra: float) -> tuple[float, float]:
+        px, py = self.route[self.wp].x, self.route[self.wp].y
+        for i in range(self.wp + 1, len(self.route)):
+            n = self.route[i]
+            dx, dy = n.x - px, n.y - py
+            ln = math.hypot(dx, dy)
+            if ln >= extra or n.stop or i == len(self.route) - 1:
+                f = min(extra, ln) / ln if ln > 1e-9 else 0.0
+                return px + dx * f, py + dy * f
+            extra -= ln
+            px, py = n.x, n.y
+        return px, py
+
+    def _align(self) -> None:
+        prof = self.profile
+        w = self.route[self.wp]
+        self.v_ref = 0.0
+        if self.phase_t >= 0.0:
+            # Wait for the robot to come to rest before judging the heading.
+            if abs(self.ve) > 0.002 or abs(self.wl) + abs(self.wr) > 0.02:
+                self.w_ref = 0.0
+                return
+            self.phase_t = -1.0
+        if w.yaw is None:
+            self._enter_settle(w)
+            return
+        err = wrap(w.yaw - self.the)
+        if abs(err) < math.radians(prof.goal_tolerance_yaw):
+            self.w_ref = 0.0
+            if abs(self.ome) < 0.002 and abs(self.wl) + abs(self.wr) < 0.02:
+                self._enter_settle(w)
+            return
+        self.w_ref = self._turn_rate(err)
+
+    def _turn_rate(self, err: float) -> float:
+        """In-place turn rate toward a heading error, anticipating the nominal motor lag."""
+        cmd = self.profile.heading_gain * (err - self.ome * self.settings.motor_lag)
+        floor = math.radians(1.5)
+        if abs(cmd) < floor:
+            cmd = math.copysign(floor, err)
+        return max(-self.w_max, min(self.w_max, cmd))
+
+    def _enter_settle(self, w: Waypoint) -> None:
+        self.phase = "settle"
+        self.phase_t = self.t
+        self._stopped_sent = False
+        if w.goal is not None:
+            self.event("goal_reached", str(w.goal))
+
+    def _settle(self) -> None:
+        self.v_ref = self.w_ref = 0.0
+        w = self.route[self.wp]
+        if not self._stopped_sent and abs(self.ve) < 0.001 and abs(self.wl) + abs(self.wr) < 0.01:
+            self._stopped_sent = True
+            if w.goal is not None:
+                self.event("stopped", str(w.goal))
+        if self.t - self.phase_t < self.settle_time:
+            return
+        if self.wp >= len(self.route) - 1:
+            self.finish("goal_reached")
+            return
+        self.wp += 1
+        self.phase = "drive"
+        self.turning = False
