@@ -190,3 +190,78 @@ def test_malformed_payload_names_topic_and_key(router: str) -> None:
     )
     assert "topic vrpn_mocap/robot/pose (key vrpn_mocap/robot/pose)" in str(err)
     assert after.termination == "goal_reached"
+
+
+def test_a_robot_described_only_by_a_lab_profile_completes_a_pose_trial(tmp_path) -> None:
+    """A robot that knows nothing of isoplan: bridge namespace, its own mocap body name, no
+    operator channel; the backend connects straight to it (as to zenoh-bridge-ros2dds)."""
+    from isoplan.spec.lab_profile import load_lab_profile
+
+    path = tmp_path / "lab.yaml"
+    path.write_text(
+        "convention: ros2dds\nnamespace: courier\n"
+        "topics: {ground_truth: /vrpn_mocap/rb1/pose, odom: /odom, map: null}\n"
+        "map_from_facility: {x: 1.0, y: -2.0, theta: 90}\n"
+    )
+    prof = load_lab_profile(str(path))
+    endpoint = free_endpoint()
+    link = LinkSettings(connect=(), listen=(endpoint,), mode="peer")
+    server = SimRobotServer(
+        link,
+        prof,
+        factory=factory,
+        settings=SimSettings(speed_factor=SPEED),
+        world=pose_trial(),
+        operator_channel=False,
+    ).start()
+    try:
+        with backend(endpoint, str(path)) as be:
+            record = be.execute(pose_trial(), deadline=30)
+    finally:
+        server.stop()
+    assert record.termination == "goal_reached"
+    assert "world" not in record.extras
+    assert record.extras["ground_truth_key"] == "courier/vrpn_mocap/rb1/pose"
+    assert record.attained[0] == pytest.approx([2.0, 0.0, 0.0], abs=0.01)
+
+
+def test_robot_process_killed_mid_run_and_restarted(router: str, tmp_path) -> None:
+    """The robot's process dies mid-trial (TrialAborted, partial record kept); restarted, the
+    link reconnects by itself and the next trial completes."""
+    import os
+    import subprocess
+    import sys
+    import threading
+    from pathlib import Path
+
+    tests = str(Path(__file__).parent)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
+    cmd = [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+           "--model", "test_zenoh_emulator:factory", "--speed", str(SPEED)]  # fmt: skip
+    procs = [subprocess.Popen(cmd, env=env, stderr=subprocess.DEVNULL)]
+    prof = profile("ros2dds")
+
+    def kill_then_restart() -> None:
+        time.sleep(0.8)
+        procs[0].kill()
+        procs[0].wait()
+        time.sleep(1.0)
+        procs.append(subprocess.Popen(cmd, env=env, stderr=subprocess.DEVNULL))
+
+    try:
+        with backend(router, prof) as be:
+            first = be.execute(pose_trial("warm-up"), deadline=30)  # waits for the process
+            chaos = threading.Thread(target=kill_then_restart)
+            chaos.start()
+            with pytest.raises(TrialAborted, match="silent") as info:
+                be.execute(pose_trial("killed", speed=0.3, length=3.0), deadline=30)
+            chaos.join()
+            after = be.execute(pose_trial("after-restart"), deadline=30)
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+    assert first.termination == "goal_reached"
+    assert info.value.record.ground_truth.shape[0] > 0
+    assert after.termination == "goal_reached"
+    assert after.attained[0] == pytest.approx([2.0, 0.0, 0.0], abs=0.01)

@@ -98,8 +98,13 @@ class SimRobotServer:
         plan: Any = None,
         factory: ModelFactory = drake_factory,
         settings: SimSettings | None = None,
+        world: Trial | None = None,
+        operator_channel: bool = True,
     ) -> None:
+        """``world``: a trial whose world is built at start; ``operator_channel=False`` makes
+        the robot ignore ``isoplan/trial`` as a real robot does (the lab places it)."""
         self.link, self.profile, self.plan, self.factory = link, profile, plan, factory
+        self.operator_channel = operator_channel
         self.settings = settings or SimSettings()
         self.keys = KeyScheme.from_profile(profile)
         self.X_MF = Planar.of(profile.map_from_facility)
@@ -120,6 +125,8 @@ class SimRobotServer:
         self.epoch_ns = time.time_ns()
         self.goals_received = 0
         self.trials_received = 0
+        if world is not None:
+            self._model, self._trial = factory(plan, world, world.seed), world
 
     # --- session ----------------------------------------------------------------------
 
@@ -138,13 +145,15 @@ class SimRobotServer:
                 self._publisher(sensor.condition, topic, sensor.msgtype)
         self._events = self._session.declare_publisher(self.keys.isoplan_key(EVENT_CHANNEL))
         s = self._session
+        goal_key = self.keys.subscribe_key(topics.goal, rosio.POSE_STAMPED)
         self._entities += [
-            s.declare_subscriber(
-                self.keys.subscribe_key(topics.goal, rosio.POSE_STAMPED), self._on_goal
-            ),
-            s.declare_queryable(self.keys.isoplan_key(TRIAL_CHANNEL), self._on_trial),
+            s.declare_subscriber(goal_key, self._on_goal),
             s.declare_subscriber(self.keys.isoplan_key(FAULT_CHANNEL), self._on_fault),
         ]
+        if self.operator_channel:
+            self._entities.append(
+                s.declare_queryable(self.keys.isoplan_key(TRIAL_CHANNEL), self._on_trial)
+            )
         self._thread = threading.Thread(target=self._loop, name="sim-robot", daemon=True)
         self._thread.start()
         return self

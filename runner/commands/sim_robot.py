@@ -61,9 +61,9 @@ def _profile(path: str | None, plan: Any, convention: str | None, namespace: str
 @click.option("--profile", "profile_path", metavar="FILE", help="Lab profile YAML (topics, frames).")  # fmt: skip
 @click.option("--plan", "plan_path", metavar="PLAN", help="Plan whose robot and zenoh section to simulate.")  # fmt: skip
 @click.option("--speed", type=click.FloatRange(min=0.01), default=1.0, show_default=True, help="Simulated seconds per wall-clock second.")  # fmt: skip
-@click.option("--rate", type=click.FloatRange(min=1.0), default=100.0, show_default=True, help="Motion-capture rate, Hz.")  # fmt: skip
-@click.option("--noise-mm", type=click.FloatRange(min=0.0), default=0.5, show_default=True, help="Motion-capture position noise (1 sigma), mm.")  # fmt: skip
-@click.option("--noise-deg", type=click.FloatRange(min=0.0), default=0.05, show_default=True, help="Motion-capture heading noise (1 sigma), deg.")  # fmt: skip
+@click.option("--rate", type=click.FloatRange(min=1.0), help="Motion-capture rate, Hz [plan measurement rate, else 100].")  # fmt: skip
+@click.option("--noise-mm", type=click.FloatRange(min=0.0), help="Position noise (1 sigma), mm [plan accuracy, else 0.5].")  # fmt: skip
+@click.option("--noise-deg", type=click.FloatRange(min=0.0), help="Heading noise (1 sigma), deg [plan accuracy, else 0.05].")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the measurement noise.")  # fmt: skip
 @click.option("--model", metavar="MODULE:CALLABLE", help="Robot model factory(plan, trial, seed) [drake LiveRobot].")  # fmt: skip
 @click.option("--duration", type=click.FloatRange(min=0.0), help="Exit after this many wall-clock seconds.")  # fmt: skip
@@ -76,9 +76,9 @@ def command(
     profile_path: str | None,
     plan_path: str | None,
     speed: float,
-    rate: float,
-    noise_mm: float,
-    noise_deg: float,
+    rate: float | None,
+    noise_mm: float | None,
+    noise_deg: float | None,
     seed: int,
     model: str | None,
     duration: float | None,
@@ -96,13 +96,15 @@ def command(
         plan = load_plan(plan_path)
     profile = _profile(profile_path, plan, convention, namespace)
     link = LinkSettings.from_settings({"listen": list(listen), "connect": list(connect), "mode": mode})  # fmt: skip
-    conditions = _conditions(plan)
+    measurement = getattr(getattr(plan, "facility", None), "measurement", None)
     sim = SimSettings(
         speed_factor=speed,
-        rate_hz=rate,
-        noise_m=noise_mm / 1000.0,
-        noise_deg=noise_deg,
-        conditions=conditions,
+        rate_hz=_pick(rate, measurement, "rate", 100.0),
+        noise_m=noise_mm / 1000.0
+        if noise_mm is not None
+        else _pick(None, measurement, "position_accuracy", 0.0005),  # fmt: skip
+        noise_deg=_pick(noise_deg, measurement, "orientation_accuracy", 0.05),
+        conditions=_conditions(plan),
         seed=seed,
     )
     server = SimRobotServer(link, profile, plan=plan, factory=_factory(model), settings=sim)
@@ -122,6 +124,14 @@ def command(
     finally:
         server.stop()
     return 0
+
+
+def _pick(given: float | None, measurement: Any, attr: str, default: float) -> float:
+    """The command-line value, else the plan's measurement system (5.3), else the default."""
+    if given is not None:
+        return float(given)
+    value = getattr(measurement, attr, None)
+    return float(value) if value is not None else default
 
 
 def _conditions(plan: Any) -> dict[str, float]:
