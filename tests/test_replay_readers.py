@@ -1,0 +1,225 @@
+"""Log readers of the replay backend: TUM, CSV, ROS 2 bags (MCAP fast path, db3), cleaning."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from isoplan.backends import rosio
+from isoplan.backends.logs import BagTopics, read_log
+from isoplan.backends.logs.clean import clean_track
+from isoplan.backends.logs.mcap_poses import FastPathUnavailable, read_pose_topic
+from isoplan.backends.logs.model import Track
+from isoplan.spec.errors import BackendProtocolError, BackendUnavailable
+
+TUM_FR2 = Path("/work/shared/data/tum_fr2_desk_groundtruth.txt")
+GT = "/vrpn_mocap/robot/pose"
+TOPICS = BagTopics(ground_truth=(GT,), odom=("/odom",), map=("/map",))
+
+
+def _yaw_zyx(qx: float, qy: float, qz: float, qw: float) -> float:
+    """Textbook yaw of the z-y-x decomposition of a unit quaternion, degrees."""
+    n = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    qx, qy, qz, qw = qx / n, qy / n, qz / n, qw / n
+    return math.degrees(math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz)))
+
+
+# --- TUM ------------------------------------------------------------------------------
+
+
+@pytest.mark.skipif(not TUM_FR2.exists(), reason="shared TUM data not present")
+def test_tum_reader_on_real_fr2_desk_ground_truth() -> None:
+    rec = read_log(TUM_FR2, TOPICS)
+    gt = rec.ground_truth
+    raw = np.loadtxt(TUM_FR2, comments="#")
+    # The file has one duplicated time stamp; the reader keeps the first and says so.
+    assert len(gt) == raw.shape[0] - 1
+    assert any("duplicate time stamp" in n for n in rec.notes)
+    assert (np.diff(gt.t_ns) > 0).all()
+    assert abs(int(gt.t_ns[0]) - 1_311_868_163_869_700_000) < 1000  # first stamp, to < 1 us
+    # Floor-plane projection: x, y as recorded, heading = yaw of the 3-D orientation.
+    for i in (0, 5000, 20000):
+        row = raw[i]
+        j = int(np.argmin(np.abs(gt.t_ns / 1e9 - row[0])))
+        assert gt.poses[j, :2] == pytest.approx(row[1:3])
+        assert gt.poses[j, 2] == pytest.approx(_yaw_zyx(*row[4:8]), abs=1e-9)
+
+
+def test_tum_errors_are_clear(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.txt"
+    bad.write_text("# t x y\n1 2 3\n")
+    with pytest.raises(BackendProtocolError, match="8 columns"):
+        read_log(bad, TOPICS)
+    garbage = tmp_path / "garbage.txt"
+    garbage.write_text("1 2 3 4 5 6 7 x\n")
+    with pytest.raises(BackendProtocolError, match="not a TUM trajectory"):
+        read_log(garbage, TOPICS)
+    with pytest.raises(BackendUnavailable, match="does not exist"):
+        read_log(tmp_path / "missing.txt", TOPICS)
+    with pytest.raises(BackendUnavailable, match="unknown log format"):
+        read_log(tmp_path, TOPICS)
+
+
+# --- CSV ------------------------------------------------------------------------------
+
+
+def test_csv_theta_and_quaternion_layouts(tmp_path: Path) -> None:
+    a = tmp_path / "a.csv"
+    a.write_text("# exported by a lab tool\nt,x,y,theta_deg\n0.0,1,2,30\n0.5,1.5,2,45\n")
+    gt = read_log(a, TOPICS).ground_truth
+    np.testing.assert_array_equal(gt.t_ns, [0, 500_000_000])
+    np.testing.assert_allclose(gt.poses, [[1, 2, 30], [1.5, 2, 45]])
+    b = tmp_path / "b.csv"
+    qz, qw = math.sin(math.radians(60)), math.cos(math.radians(60))  # 120 deg, scaled below
+    b.write_text(f"qw,extra,t,x,y,qz\n{2 * qw},9,1.0,3,4,{2 * qz}\n")
+    gt = read_log(b, TOPICS).ground_truth
+    assert gt.poses[0] == pytest.approx([3, 4, 120])
+
+
+def test_csv_errors_name_file_and_problem(tmp_path: Path) -> None:
+    header = tmp_path / "h.csv"
+    header.write_text("time,x,y\n0,1,2\n")
+    with pytest.raises(BackendProtocolError, match="lacks the columns"):
+        read_log(header, TOPICS)
+    hole = tmp_path / "hole.csv"
+    hole.write_text("t,x,y,theta_deg\n0,1,2,3\n1,1,,4\n")
+    with pytest.raises(BackendProtocolError, match="hole.csv: bad CSV data"):
+        read_log(hole, TOPICS)
+
+
+# --- cleaning -------------------------------------------------------------------------
+
+
+def test_clean_sorts_drops_duplicates_and_invalid_rows() -> None:
+    t = np.array([0, 20, 10, 10, 30, 40], np.int64)
+    poses = np.array([[0, 0, 0], [2, 0, 0], [1, 0, 0], [9, 9, 9], [np.nan, 0, 0], [4, 0, 0.0]])
+    track, notes = clean_track(Track(t, poses), "gt")
+    np.testing.assert_array_equal(track.t_ns, [0, 10, 20, 40])
+    np.testing.assert_array_equal(track.poses[:, 0], [0, 1, 2, 4])  # first of t=10 kept
+    assert len(notes) == 3
+    assert "dropped 1 samples without a valid pose" in notes[0]
+    assert "sorted 1 out-of-order" in notes[1]
+    assert "1 of them with a different pose" in notes[2]
+
+
+# --- bags -----------------------------------------------------------------------------
+
+
+def _write_rosbags(path: Path, storage: str, n: int = 3000, frame: str = "world") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """A bag written by rosbags' own writer: ground truth at 100 Hz, odometry at 10 Hz, a map."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from isoplan.spec.trial import OccupancyGrid
+
+    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
+    ts = rosio.typestore()
+    rows = []
+    with Writer(path, version=9, storage_plugin=plugin) as w:
+        gt = w.add_connection(GT, rosio.POSE_STAMPED, typestore=ts)
+        od = w.add_connection("/odom", rosio.ODOMETRY, typestore=ts)
+        mp = w.add_connection("/map", rosio.OCCUPANCY_GRID, typestore=ts)
+        for i in range(n):
+            t = 1_700_000_000_000_000_000 + i * 10_000_000
+            row = (t, 0.001 * i, math.sin(i / 100), (i * 0.7) % 360 - 180)
+            rows.append(row)
+            w.write(gt, t, rosio.serialize(rosio.pose_stamped(t, *row[1:], frame)))
+            if i % 10 == 0:
+                w.write(od, t, rosio.serialize(rosio.odometry(t, *row[1:])))
+        grid = OccupancyGrid(np.eye(4, dtype=np.int8) * 100, 0.05, (0.0, 0.0, 0.0))
+        w.write(mp, rows[-1][0], rosio.serialize(rosio.occupancy_grid(grid, rows[-1][0])))
+    return np.asarray([r[0] for r in rows], np.int64), np.asarray(rows, dtype=np.float64)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_rosbags_written_bag_reads_back(tmp_path: Path, storage: str) -> None:
+    stamps, rows = _write_rosbags(tmp_path / "bag", storage)
+    rec = read_log(tmp_path / "bag", TOPICS)
+    assert rec.topics == {"ground_truth": GT, "odom": "/odom", "map": "/map"}
+    assert rec.ground_truth.frame_id == "world"
+    np.testing.assert_array_equal(rec.ground_truth.t_ns, stamps)
+    np.testing.assert_allclose(rec.ground_truth.poses[:, :2], rows[:, 1:3])
+    np.testing.assert_allclose(rec.ground_truth.poses[:, 2], rows[:, 3], atol=1e-9)
+    assert len(rec.odometry) == 300
+    assert rec.maps[0].value.data[0, 0] == 100
+    assert not any("read with rosbags" in n for n in rec.notes)
+
+
+def test_bare_mcap_and_db3_files(tmp_path: Path) -> None:
+    for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
+        _write_rosbags(tmp_path / storage, storage, n=50)
+        bare = next((tmp_path / storage).glob(f"*{suffix}"))
+        assert len(read_log(bare, TOPICS).ground_truth) == 50
+
+
+@pytest.mark.parametrize("mixed", [True, False])
+def test_fast_path_equals_rosbags_on_a_zstd_mcap_from_the_mcap_package(tmp_path: Path, mixed: bool) -> None:  # fmt: skip
+    """Mixed chunks (two topics) or uniform ones, two frame_id lengths, mcap's own writer."""
+    from mcap.writer import CompressionType, Writer
+
+    path = tmp_path / "third_party.mcap"
+    rng = np.random.default_rng(1)
+    expected, stamps = [], []
+    with path.open("wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD, chunk_size=4096)
+        w.start(profile="ros2", library="test")
+        msgdef = rosio.typestore().generate_msgdef(rosio.POSE_STAMPED, ros_version=2)[0]
+        sid = w.register_schema(name=rosio.POSE_STAMPED, encoding="ros2msg", data=msgdef.encode())
+        gt = w.register_channel(topic=GT, message_encoding="cdr", schema_id=sid)
+        other = w.register_channel(topic="/other", message_encoding="cdr", schema_id=sid)
+        for i in range(2000):
+            t = 5_000_000_000 + i * 1_000_000
+            x, y, th = rng.normal(size=3) * [3, 3, 90]
+            frame = "mocap" if i < 1000 else "facility_frame"
+            expected.append((t, x, y, th))
+            stamps.append(t)
+            data = rosio.serialize(rosio.pose_stamped(t, x, y, th, frame))
+            w.add_message(gt, log_time=t, data=data, publish_time=t)
+            if mixed:
+                w.add_message(other, log_time=t, data=data, publish_time=t)
+        w.finish()
+    cols = read_pose_topic([path], GT)
+    exp = np.asarray(expected)
+    np.testing.assert_array_equal(cols.stamp_ns, stamps)
+    np.testing.assert_array_equal(cols.values[:, :2], exp[:, 1:3])
+    rec = read_log(path, BagTopics(ground_truth=(GT,)))
+    wrapped = (rec.ground_truth.poses[:, 2] - exp[:, 3] + 180.0) % 360.0 - 180.0
+    np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
+    # ... and equal, value for value, to rosbags deserialising every message.
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([path]) as reader:
+        conns = [c for c in reader.connections if c.topic == GT]
+        slow = [rosio.decode_pose(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(conns)]  # fmt: skip
+    np.testing.assert_array_equal(rec.ground_truth.t_ns, [s[0] for s in slow])
+    np.testing.assert_array_equal(rec.ground_truth.poses, np.asarray([s[1:] for s in slow]))
+
+
+def test_fast_path_refuses_other_types(tmp_path: Path) -> None:
+    _, rows = _write_rosbags(tmp_path / "bag", "mcap", n=20)
+    mcap = next((tmp_path / "bag").glob("*.mcap"))
+    with pytest.raises(FastPathUnavailable, match="Odometry"):
+        read_pose_topic([mcap], "/odom")
+    # An Odometry topic works as ground truth through rosbags.
+    rec = read_log(tmp_path / "bag", BagTopics(ground_truth=("/odom",)))
+    np.testing.assert_allclose(rec.ground_truth.poses[:, 0], rows[::10, 1])
+
+
+def test_missing_ground_truth_topic_lists_what_the_bag_has(tmp_path: Path) -> None:
+    _write_rosbags(tmp_path / "bag", "mcap", n=10)
+    with pytest.raises(BackendUnavailable, match=r"no ground-truth topic /nope.*/odom \(nav_msgs/msg/Odometry\)"):  # fmt: skip
+        read_log(tmp_path / "bag", BagTopics(ground_truth=("/nope",)))
+
+
+def test_zero_header_stamps_fall_back_to_log_time(tmp_path: Path) -> None:
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        c = w.add_connection(GT, rosio.POSE_STAMPED, typestore=rosio.typestore())
+        for i in range(5):
+            w.write(c, 1000 + i, rosio.serialize(rosio.pose_stamped(0, i, 0, 0, "f")))
+    rec = read_log(tmp_path / "bag", TOPICS)
+    np.testing.assert_array_equal(rec.ground_truth.t_ns, 1000 + np.arange(5))
+    assert any("header stamps are all zero" in n for n in rec.notes)
