@@ -2,7 +2,9 @@
 
 Pure: no network, no simulator, no disk beyond reading the plan. The public result API is
 re-exported lazily (module ``__getattr__``), so ``import isoplan.spec`` stays cheap and
-``isoplan validate`` never imports scipy.
+``isoplan validate`` never imports scipy. The run-level entry point is
+``isoplan.spec.evaluate.evaluate`` (not re-exported: the submodule of that name would
+shadow it).
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ _EXPORTS: dict[str, str] = {
     "map_alignment": "isoplan.spec.metrics.mapping",
     "MapAlignment": "isoplan.spec.metrics.mapping",
     "Metric": "isoplan.spec.metrics.common",
-    "evaluate": "isoplan.spec.evaluate",
     "attained_poses": "isoplan.spec.standstill",
     "standstill_intervals": "isoplan.spec.standstill",
 }
@@ -29,7 +30,6 @@ __all__ = [
     "PathDeviation",
     "PoseCharacteristics",
     "attained_poses",
-    "evaluate",
     "map_alignment",
     "path_deviation",
     "pose_characteristics",
@@ -37,7 +37,6 @@ __all__ = [
 ]
 
 if TYPE_CHECKING:  # pragma: no cover
-    from isoplan.spec.evaluate import evaluate
     from isoplan.spec.metrics.common import Metric
     from isoplan.spec.metrics.mapping import MapAlignment, map_alignment
     from isoplan.spec.metrics.path import PathDeviation, path_deviation

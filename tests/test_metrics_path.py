@@ -1,0 +1,120 @@
+"""ISO 18646-2 clause 8 (spec/metrics/path.py): L-path fixture, naive twin, AT_p / RT_p."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from isoplan.spec import path_deviation
+from isoplan.spec.errors import MetricError
+from isoplan.spec.evaluate import evaluate
+from isoplan.spec.metrics.path import corner_mask, path_accuracy, station_crossings, stations
+from test_metrics_common import make_record, make_trial
+
+L_PATH = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])
+
+
+def naive_distance(poly, p):
+    """Plain-loop point-to-polyline distance."""
+    best = math.inf
+    for (ax, ay), (bx, by) in zip(poly[:-1], poly[1:], strict=True):
+        ux, uy = bx - ax, by - ay
+        t = ((p[0] - ax) * ux + (p[1] - ay) * uy) / (ux * ux + uy * uy)
+        t = min(1.0, max(0.0, t))
+        best = min(best, math.hypot(p[0] - ax - t * ux, p[1] - ay - t * uy))
+    return best
+
+
+def test_l_path_samples_near_the_corner_by_hand() -> None:
+    samples = np.array([[4.2, -0.2], [3.9, 0.1], [3.8, 0.05], [4.1, 1.0], [2.0, -0.3]])
+    r = path_deviation(L_PATH, samples)
+    # closest points: the corner (4, 0), then 0.1 (both legs), 0.05, 0.1, 0.3
+    d = [math.sqrt(0.08), 0.1, 0.05, 0.1, 0.3]
+    assert r.distance.tolist() == pytest.approx(d, abs=1e-12)
+    assert r.max == pytest.approx(0.3, abs=1e-12)
+    assert r.mean == pytest.approx(sum(d) / 5, abs=1e-12)
+    assert r.rms == pytest.approx(math.sqrt(0.1925 / 5), abs=1e-12)
+    assert r.heading_max is None and r.n == 5
+
+
+def test_heading_deviation_against_the_closest_leg() -> None:
+    samples = np.array([[2.0, -0.3, 10.0], [4.1, 1.0, 85.0], [4.05, 2.0, -270.0]])
+    r = path_deviation(L_PATH, samples)
+    assert r.heading_error.tolist() == pytest.approx([10.0, -5.0, 0.0], abs=1e-12)
+    assert r.heading_max == pytest.approx(10.0)
+    assert r.heading_mean == pytest.approx(5.0)
+    assert r.heading_rms == pytest.approx(math.sqrt(125 / 3))
+
+
+def test_matches_the_naive_twin() -> None:
+    rng = np.random.default_rng(8)
+    poly = np.cumsum(rng.uniform(-3, 3, (6, 2)), axis=0)
+    pts = rng.uniform(-10, 10, (3000, 2))
+    got = path_deviation(poly, pts).distance
+    want = [naive_distance(poly, p) for p in pts]
+    assert np.max(np.abs(got - want)) < 1e-9
+
+
+def test_bad_paths_are_rejected() -> None:
+    with pytest.raises(MetricError, match="2 distinct vertices"):
+        path_deviation(np.array([[1.0, 1.0], [1.0, 1.0]]), np.zeros((3, 2)))
+    with pytest.raises(MetricError, match=r"\(N, 2\) or \(N, 3\)"):
+        path_deviation(L_PATH, np.zeros((3, 4)))
+    with pytest.raises(MetricError, match="no samples"):
+        path_deviation(L_PATH, np.zeros((0, 2)))
+
+
+def test_corner_zone_split_uses_arc_length() -> None:
+    r = path_deviation(L_PATH, np.array([[3.6, 0.1], [3.4, 0.1], [4.1, 0.4], [4.1, 0.6]]))
+    assert corner_mask(L_PATH, r.arc_length, 0.5).tolist() == [True, False, True, False]
+
+
+def test_stations_and_crossings() -> None:
+    pts, tan = stations(L_PATH, 1.0)
+    assert pts.tolist() == [[0, 0], [1, 0], [2, 0], [3, 0], [4, 0], [4, 1], [4, 2], [4, 3]]
+    assert tan[4] == pytest.approx([math.sqrt(0.5), math.sqrt(0.5)])  # bisector at the corner
+    traj = np.array([[0.5, 0.1], [1.5, 0.3], [3.9, 0.3], [3.9, 3.5]])
+    x = station_crossings(pts[1:3], tan[1:3], traj)
+    assert x == pytest.approx(np.array([[1.0, 0.2], [2.0, 0.3]]))
+    none = station_crossings(pts[:1], tan[:1], traj)
+    assert np.isnan(none).all()
+
+
+def test_at_and_rt_by_hand() -> None:
+    path = np.array([[0.0, 0.0], [1.0, 0.0]])
+    # three straight runs parallel to the path at y = 0.1, 0.2, 0.3
+    runs = [np.column_stack([np.linspace(-0.5, 1.5, 41), np.full(41, y)]) for y in (0.1, 0.2, 0.3)]
+    acc = path_accuracy(path, runs, 0.5)
+    assert acc.AT_p == pytest.approx(0.2, abs=1e-12)
+    # l = 0.1, 0, 0.1; l̄ = 1/15; S_l = sqrt(((1/30)² · 2 + (1/15)²) / 2)
+    lbar = 0.2 / 3
+    s_l = math.sqrt((2 * (0.1 - lbar) ** 2 + lbar**2) / 2)
+    assert acc.RT_p == pytest.approx(lbar + 3 * s_l, abs=1e-12)
+    with pytest.raises(MetricError, match="at least 2 trials"):
+        path_accuracy(path, runs[:1], 0.5)
+
+
+def test_evaluate_clause_8() -> None:
+    pairs = []
+    for j, y in enumerate((0.1, 0.2, 0.3)):
+        t = make_trial(trial_id=f"p{j}", clause="path_deviation", configuration_key="L",
+                       command_poses=((4.0, 0.0, 0.0), (4.0, 3.0, 90.0)), stops=(False, True),
+                       measured=(False, False),
+                       evaluation={"station_spacing": 0.5, "corner_zone": 0.5})  # fmt: skip
+        xs = np.linspace(0, 3.95 - y, 200)  # strictly nearer the first leg
+        ys = np.linspace(y + 0.05, 3, 200)  # strictly nearer the second leg
+        traj = np.vstack([np.column_stack([xs, np.full(200, y), np.zeros(200)]),
+                          np.column_stack([np.full(200, 4 - y), ys, np.full(200, 90.0)])])  # fmt: skip
+        gt = np.column_stack([np.arange(400) * 0.01, traj])
+        pairs.append((t, make_record(t, gt)))
+    ms = {m.name: m for m in evaluate(pairs)}
+    assert ms["deviation_max"].value == pytest.approx(0.3)
+    assert ms["deviation_max"].samples == pytest.approx([0.1, 0.2, 0.3])
+    assert ms["straight_deviation_mean"].value == pytest.approx(0.2)
+    assert ms["heading_deviation_max"].value == pytest.approx(0.0, abs=1e-12)
+    # worst station: the corner, whose normal (the bisector x + y = 4) each run crosses at
+    # (3.975 - y, y + 0.025): barycentre at sqrt(2) (0.2 + 0.025) from the corner
+    assert ms["AT_p"].value == pytest.approx(math.sqrt(2) * 0.225, abs=1e-9)
+    assert ms["RT_p"].n == 3 and ms["RT_p"].ci_low is not None
+    assert all(m.unit in ("m", "deg") and m.version == "8-1" for m in ms.values())
