@@ -125,8 +125,8 @@ class RobotCore:
         self._lidar_rng = rng["lidar"]
         self._landmark_noise = NormalStream(rng["landmarks"], 2, chunk=512)
         self._measure_noise = NormalStream(rng["measure"], 3)
-        hw = rng["hardware"].standard_normal(2)
-        pl = rng["placement"].standard_normal(3)
+        hw = rng["hardware"].standard_normal(2).tolist()
+        pl = rng["placement"].standard_normal(3).tolist()
 
         self.dt = 1.0 / s.plant_rate
         self.length, self.width = float(footprint[0]), float(footprint[1])
@@ -155,6 +155,8 @@ class RobotCore:
         self.a_brake = (
             prof.brake_fraction * s.max_accel * robot.mass / (robot.mass + robot.rated_load)
         )
+        # Emergency stops use the full drive force (again assuming the rated load).
+        self.a_stop = s.max_accel * robot.mass / (robot.mass + robot.rated_load)
         self.slip0 = s.slip
         self.slip_k = s.slip_per_accel
         self.slip_sd = s.slip_noise
@@ -223,6 +225,7 @@ class RobotCore:
         self.phase_t = 0.0
         self.replans = 0
         self.finished = False
+        self.persistent = False
         self.termination = ""
         self.final_goal: Waypoint | None = None
         self._stopped_sent = False
@@ -250,9 +253,30 @@ class RobotCore:
         self.rec.events.append(Event(t=round(self.t, 6), kind=kind, detail=detail))
 
     def finish(self, termination: str) -> None:
+        """End the trial; a persistent (live) robot goes idle and waits for new goals."""
+        if self.persistent:
+            self.termination = termination
+            self.phase = "idle"
+            self.route = []
+            self.wp = 0
+            self.v_ref = self.w_ref = 0.0
+            return
         if not self.finished:
             self.finished = True
             self.termination = termination
+
+    def add_goal(self, goal: Waypoint) -> None:
+        """Append a goal to the route (live use); an idle robot starts toward it."""
+        if self.planner is not None and self.behaviour.plan_at_start:
+            self.final_goal = goal
+            self.phase = "plan"
+            return
+        if self.phase in ("idle", "done") or not self.route:
+            self.phase = "drive"
+            self.set_route([goal])
+        else:
+            self.route.append(goal)
+            self.final_goal = goal
 
     # ----------------------------------------------------------------- tick
     def tick(self) -> None:
@@ -469,7 +493,7 @@ class RobotCore:
     def _watch(self, pts: np.ndarray) -> None:
         """Stop when a LiDAR return enters the path envelope ahead (clause 6)."""
         v = max(self.ve, 0.0)
-        reach = v * v / (2.0 * self.a_brake) + v * (self.ctrl_div + self.lidar_div) * self.dt
+        reach = v * v / (2.0 * self.a_stop) + v * (self.ctrl_div + self.lidar_div) * self.dt
         reach += self.settings.safety_distance
         poses = self._route_ahead(reach)
         hl = self.length / 2.0
