@@ -12,7 +12,8 @@ attempt (after the list runs out, ``ok``):
 - ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4);
 - ``crash``: the process exits at once (a worker dying).
 
-``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial.
+``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial;
+``settings["state_dir"]`` counts attempts in files, so a replaced worker process goes on.
 """
 
 from __future__ import annotations
@@ -120,9 +121,20 @@ class FakeBackend(Backend):
     def close(self) -> None:
         self.closed += 1
 
-    def _action(self, trial: Trial) -> str:
+    def _attempt(self, trial: Trial) -> int:
+        """Attempts so far; counted in ``settings["state_dir"]`` when given (across processes)."""
         attempt = self.calls[trial.trial_id]
         self.calls[trial.trial_id] += 1
+        state = self.options.settings.get("state_dir")
+        if state:
+            path = os.path.join(state, trial.trial_id)
+            attempt = os.path.getsize(path) if os.path.exists(path) else 0
+            with open(path, "a") as f:
+                f.write(".")
+        return attempt
+
+    def _action(self, trial: Trial) -> str:
+        attempt = self._attempt(trial)
         for key in (trial.trial_id, f"order:{trial.order}", "*"):
             if key in self.script:
                 actions = self.script[key]
@@ -170,3 +182,37 @@ class PoseOnlyBackend(FakeBackend):
 
 class NotABackend:
     """Has the right name but is not a Backend subclass (for the registry's type check)."""
+
+
+def drive(argv: list[str]) -> int:
+    """``python tests/fakes.py STORE N [JOBS] [SLEEP]``: start a run of N fake trials, or
+    resume the store's last run; used by the kill-and-resume test."""
+    from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
+    from isoplan.runner.progress import PlainProgress
+    from isoplan.runner.store import Store
+
+    path, n = argv[0], int(argv[1])
+    jobs = int(argv[2]) if len(argv) > 2 else 1
+    sleep = float(argv[3]) if len(argv) > 3 else 0.0
+    with Store(path) as store:
+        runs = store.runs()
+        if runs:
+            rid = runs[-1].id
+            store.resume_run(rid)
+        else:
+            trials = make_schedule(n)
+            rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
+        factory = BackendFactory("fakes:FakeBackend", BackendOptions(plan=None, settings={"sleep": sleep}))  # fmt: skip
+        with open(os.devnull, "w") as devnull, StopController() as controller:
+            summary = run_schedule(
+                store, rid, factory, RunSettings(jobs=jobs), evaluator=lambda pairs: [],
+                observer=PlainProgress(devnull), controller=controller,
+            )  # fmt: skip
+    print(f"{summary.status} run: {rid}")
+    return 0
+
+
+if __name__ == "__main__":
+    import sys
+
+    sys.exit(drive(sys.argv[1:]))

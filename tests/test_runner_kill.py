@@ -1,0 +1,88 @@
+"""SIGKILL at random moments, then resume: every trial exactly once, records intact, file ok.
+
+ISO 18646-2 campaigns take days; a crash must never cost or duplicate a stored trial.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fakes import fake_record, make_schedule
+from isoplan.runner.store import Store
+
+HERE = Path(__file__).resolve().parent
+N = 200
+
+
+def _driver(store: Path, jobs: int = 1) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, str(HERE / "fakes.py"), str(store), str(N), str(jobs), "0.006"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+
+
+def _stored(store: Path) -> int:
+    if not store.exists():
+        return 0
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    try:
+        return db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+    finally:
+        db.close()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_sigkill_then_resume_keeps_every_trial_exactly_once(tmp_path: Path, jobs: int) -> None:
+    store = tmp_path / "kill.db"
+    rng = random.Random(18646)
+    targets = sorted(rng.sample(range(5, N - 5), 5))
+    kills, progress = 0, []
+    for target in targets:
+        proc = _driver(store, jobs)
+        deadline = time.monotonic() + 20
+        while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.005)
+        time.sleep(rng.uniform(0.0, 0.012))  # land anywhere in a trial or its commit
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)
+            kills += 1
+        proc.communicate()
+        progress.append(_stored(store))
+    final = _driver(store, jobs)
+    out, err = final.communicate(timeout=60)
+    assert final.returncode == 0, err
+    assert out.startswith("completed"), out
+    assert kills == len(targets) and progress[-1] < N, progress  # every kill cut a run short
+    assert progress == sorted(progress)  # nothing stored is ever lost
+
+    trials = {t.trial_id: t for t in make_schedule(N)}
+    with Store(store, readonly=True) as s:
+        assert s.integrity_check() == "ok"
+        rid = s.resolve("last")
+        rows = s.trials(rid)
+        assert sorted(r.trial_id for r in rows) == sorted(trials)  # exactly once each
+        assert all(r.outcome == "completed" for r in rows)
+        for r in rows:
+            rec = s.record(rid, r.trial_id)
+            expected = fake_record(trials[r.trial_id])
+            np.testing.assert_array_equal(rec.ground_truth, expected.ground_truth)
+            np.testing.assert_array_equal(rec.attained, expected.attained)
+        assert s.run(rid).resumes == len(progress)
+    db = sqlite3.connect(store)
+    assert db.execute("SELECT COUNT(*) FROM records").fetchone()[0] == N
+    assert db.execute("SELECT COUNT(*) FROM attempts").fetchone()[0] == N
+    bags = (
+        sorted((tmp_path / "kill-runs").glob("*.mcap")) if (tmp_path / "kill-runs").exists() else []
+    )
+    assert bags == []  # the driver writes no bag; the CLI test covers bag segments

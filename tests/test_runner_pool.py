@@ -1,0 +1,62 @@
+"""``--jobs N``: worker processes store the same results as one process."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from fakes import make_schedule
+from isoplan.backends.base import BackendOptions
+from isoplan.runner.execute import BackendFactory, RunSettings, run_schedule
+from isoplan.runner.store import Store
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _pose_trials():
+    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.plan import load_plan
+
+    trials = [t for t in compile_plan(load_plan(ROOT / "plans" / "full.yaml")).trials if t.clause == "pose"]  # fmt: skip
+    keys = list(dict.fromkeys(t.configuration_key for t in trials))[:2]
+    return [t for t in trials if t.configuration_key in keys]
+
+
+def _run(path: Path, trials, jobs: int, script: dict | None = None, **settings):
+    factory = BackendFactory("fakes:FakeBackend", BackendOptions(plan=None, settings={"script": script or {}, **settings}))  # fmt: skip
+    store = Store(path)
+    rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
+    summary = run_schedule(store, rid, factory, RunSettings(jobs=jobs))
+    return store, rid, summary
+
+
+def test_two_jobs_store_the_same_results_as_one(tmp_path: Path) -> None:
+    trials = _pose_trials()
+    script = {"order:3": ["abort", "ok"], "order:5": ["robot"], "order:7": ["abort"] * 3}
+    s1, r1, sum1 = _run(tmp_path / "one.db", trials, 1, script)
+    s2, r2, sum2 = _run(tmp_path / "two.db", trials, 2, script)
+    assert sum1.status == sum2.status == "completed"
+
+    def outcomes(store, rid):
+        return [(r.trial_id, r.outcome, r.reason, r.attempts) for r in store.trials(rid)]
+
+    assert outcomes(s1, r1) == outcomes(s2, r2)
+    for t in trials:
+        a, b = s1.record(r1, t.trial_id), s2.record(r2, t.trial_id)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_array_equal(a.ground_truth, b.ground_truth)
+            np.testing.assert_array_equal(a.attained, b.attained)
+    m1, m2 = s1.metrics(r1), s2.metrics(r2)
+    assert m1 and [m.to_json() for m in m1] == [m.to_json() for m in m2]
+    assert [m.samples for m in m1] == [m.samples for m in m2]
+
+
+def test_a_dying_worker_is_replaced_and_its_trial_retried(tmp_path: Path) -> None:
+    trials = make_schedule(6)
+    store, rid, summary = _run(tmp_path / "s.db", trials, 2, {"order:1": ["crash"], "order:4": ["crash"] * 3}, state_dir=str(tmp_path))  # fmt: skip
+    rows = store.trials(rid)
+    assert rows[1].outcome == "completed" and rows[1].attempts == 2
+    assert rows[4].outcome == "infrastructure_error" and "worker process died" in rows[4].reason
+    assert [a["outcome"] for a in store.attempts(rid, rows[1].trial_id)] == ["infrastructure_error", "completed"]  # fmt: skip
+    assert sum(r.outcome == "completed" for r in rows) == 5
