@@ -22,7 +22,10 @@ def _factory(script: dict | None = None, target: str = FAKE, **settings) -> Back
     return BackendFactory(target, BackendOptions(plan=None, settings={"script": script or {}, **settings}))  # fmt: skip
 
 
-def _run(tmp_path: Path, trials, factory, settings=RunSettings(), **kw):
+DEFAULT = RunSettings()
+
+
+def _run(tmp_path: Path, trials, factory, settings=DEFAULT, **kw):
     store = Store(tmp_path / "s.db")
     rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
     seen: list = []
