@@ -373,3 +373,17 @@ def deep_merge(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, An
         else:
             out[key] = value
     return out
+
+
+def undotted(text: str) -> Path:
+    """``"tests.pose.paths[1]"`` -> ``("tests", "pose", "paths", 1)`` (inverse of ``dotted``)."""
+    out: list[Any] = []
+    for part in text.split("."):
+        name, _, rest = part.partition("[")
+        if name:
+            out.append(name)
+        while rest:
+            index, _, rest = rest.partition("]")
+            out.append(int(index))
+            rest = rest.removeprefix("[")
+    return tuple(out)

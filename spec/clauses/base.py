@@ -46,7 +46,7 @@ from pydantic import (
 class Model(BaseModel):
     """Strict, frozen base of every plan model (unknown keys are errors)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, validate_default=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
 
 
 def spec_field(
