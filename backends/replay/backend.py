@@ -17,6 +17,7 @@ from typing import ClassVar
 from isoplan.backends.base import Backend, BackendOptions, Capability
 from isoplan.backends.logs import Recording, read_log
 from isoplan.backends.logs.bag import is_bag
+from isoplan.backends.replay.frames import to_facility
 from isoplan.backends.replay.markers import marker_segments
 from isoplan.backends.replay.record import build_record
 from isoplan.backends.replay.segment import Segment, Segmentation
@@ -47,7 +48,8 @@ class ReplayBackend(Backend):
         """Read (once) and clean one log file or bag."""
         key = path.resolve()
         if key not in self._cache:
-            self._cache[key] = read_log(key, bag_topics(self.profile))
+            rec = read_log(key, bag_topics(self.profile))
+            self._cache[key] = to_facility(rec, self.profile.ground_truth_from_facility)
         return self._cache[key]
 
     def open(self) -> None:

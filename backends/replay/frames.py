@@ -1,10 +1,16 @@
-"""The lab profile's ``ground_truth_from_facility``: logs recorded in another frame than F."""
+"""The lab profile's ``ground_truth_from_facility``: logs recorded in another frame than F.
+
+Applied once per recording, before segmentation, to every ground-truth topic except
+isoplan's own ``/isoplan/ground_truth`` (written in F already). Odometry and maps stay in
+the robot's frames, as the live backends record them.
+"""
 
 from __future__ import annotations
 
 import math
 
 import numpy as np
+from isoplan.backends.logs.model import Recording, Track
 from isoplan.spec.lab_profile import StaticTransform
 from isoplan.spec.metrics.common import recast_deg
 
@@ -21,3 +27,22 @@ def facility_from_log(poses_G: np.ndarray, X_GF: StaticTransform) -> np.ndarray:
     return np.column_stack(
         [c * dx + s * dy, -s * dx + c * dy, recast_deg(poses_G[:, 2] - X_GF.theta)]
     )
+
+
+ISOPLAN_GROUND_TRUTH = "/isoplan/ground_truth"
+
+
+def to_facility(rec: Recording, X_GF: StaticTransform) -> Recording:
+    """``rec`` with its ground truth expressed in F (in place; noted in ``rec.notes``)."""
+    if (
+        rec.topics.get("ground_truth") == ISOPLAN_GROUND_TRUTH
+        or X_GF.x == X_GF.y == X_GF.theta == 0.0
+    ):
+        return rec
+    gt = rec.ground_truth
+    rec.ground_truth = Track(gt.t_ns, facility_from_log(gt.poses, X_GF), gt.frame_id)
+    rec.notes.append(
+        f"ground truth mapped into the facility frame with ground_truth_from_facility "
+        f"(x {X_GF.x} m, y {X_GF.y} m, theta {X_GF.theta} deg)"
+    )
+    return rec

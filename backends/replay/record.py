@@ -1,8 +1,7 @@
 """Build a trial's :class:`TrialRecord` from its segment of a recording.
 
-Times become seconds since the segment start (t = 0 of the trial). Ground truth is mapped
-into the facility frame with the lab profile's ``ground_truth_from_facility`` (not for
-isoplan's own ``/isoplan/ground_truth``, which is in F already). A ground-truth gap longer
+Times become seconds since the segment start (t = 0 of the trial); poses are in the
+facility frame already (:func:`isoplan.backends.replay.frames.to_facility`). A ground-truth gap longer
 than ``timeouts.ground_truth_gap`` inside the segment (edges included) aborts the trial as
 an infrastructure error, as it would live. Attained poses come from the one shared
 function, :func:`isoplan.spec.standstill.attained_poses` (docs/architecture.md).
@@ -15,14 +14,12 @@ from typing import Any
 
 import numpy as np
 from isoplan.backends.logs.model import Track
-from isoplan.backends.replay.frames import facility_from_log
 from isoplan.backends.replay.segment import Segment
 from isoplan.spec.errors import TrialAborted
 from isoplan.spec.lab_profile import LabProfile
 from isoplan.spec.standstill import attained_poses
 from isoplan.spec.trial import Event, Trial, TrialRecord
 
-ISOPLAN_GROUND_TRUTH = "/isoplan/ground_truth"
 MAP_CLAUSES = frozenset({"mapping"})
 
 
@@ -87,9 +84,6 @@ def build_record(trial: Trial, seg: Segment, profile: LabProfile) -> TrialRecord
         raise TrialAborted(f"trial {trial.trial_id} was recorded as {outcome} in {rec.source}")
     t, poses = _slice(rec.ground_truth, seg)
     _check_gaps(trial, seg, t, profile.timeouts.ground_truth_gap)
-    in_facility = rec.topics.get("ground_truth") == ISOPLAN_GROUND_TRUTH
-    if not in_facility:
-        poses = facility_from_log(poses, profile.ground_truth_from_facility)
     gt = np.column_stack([t, poses])
     odometry = None
     if rec.odometry is not None:
