@@ -7,20 +7,27 @@ transform; (c) map-to-geometry: the distance of every occupied cell centre to th
 true surface (mean, 95th percentile, max) and the coverage (share of the true surface length
 with an occupied cell within ``coverage_radius_cells`` cells).
 
-The map is placed in the facility frame F by a declared registration (``Trial.evaluation``
-keys ``map_x``, ``map_y``, ``map_theta_deg``: the pose of the map frame in F, default the
-identity); it is never silently fitted for (c).
+Features are searched near their surveyed positions with the map placed in F by the
+evaluation keys ``map_x``, ``map_y``, ``map_theta_deg`` (the pose of the map frame in F;
+default the identity: the robot's map frame is its start pose P0 = F's origin). For (c) the
+registration is the one the plan declares (``configuration["registration"]``): ``identity``
+(that placement) or ``feature_fit`` (the fitted SE(2) transform of (b)); it is never
+silently fitted.
 
 Feature extraction from the occupancy grid (docs/metrics.md):
 
-- pillar / panel: every occupied cell is assigned to the true solid whose outline is
-  nearest; the feature is the centroid of the cells assigned to its solid within
-  ``feature_search_radius`` of the solid's outline (default 0.5 L_U). Without a matching solid the
+- pillar: every occupied cell is assigned to the true solid whose outline is nearest; the
+  pillar centre is the centroid of the cells assigned to its solid within
+  ``feature_search_radius`` (default 0.5 L_U) of its outline. Without a matching solid the
   centroid of all occupied cells within that radius of the surveyed point is used.
+- panel (surveyed at the centre of its face): the same cells; the middle of their extent
+  along the face plus their median offset across it (so the short end faces do not pull).
 - corner (inner / outer): the two true surface lines through the surveyed corner are found
-  among the solids' edges; occupied cells within ``feature_search_radius`` of the corner are
-  assigned to the nearer line, a total-least-squares line is fitted to each group, and the
-  corner is their intersection.
+  among the solids' edges; occupied cells within ``feature_search_radius`` (at most half
+  the shorter of the two surfaces' edges, so a pillar's far faces stay out) of the corner are
+  assigned to the nearer line, a total-least-squares line is fitted to each group, the
+  cells are reassigned to the nearer fitted line and refitted until stable, and the corner
+  is the intersection of the two lines.
 """
 
 from __future__ import annotations
@@ -45,6 +52,8 @@ CLAUSE = "mapping"
 VERSION = "10-1"
 OCCUPIED_THRESHOLD = 65
 """Cells with a value >= this (0..100) are occupied (map_server's occupied_thresh 0.65)."""
+CORNER_ITERATIONS = 10
+"""Rounds of assign-to-nearer-line and refit when extracting a corner."""
 EDGE_TOLERANCE = 1e-6
 """m: a surveyed corner lies on a solid edge when within this distance."""
 
@@ -266,8 +275,9 @@ def _nearest_solid(cells: np.ndarray, solids: Sequence[Solid]) -> np.ndarray:
     return owners[seg]
 
 
-def _corner_lines(feature: Feature, solids: Sequence[Solid]) -> np.ndarray | None:
-    """Two unit directions (2, 2) of the true surfaces through the surveyed corner."""
+def _corner_lines(feature: Feature, solids: Sequence[Solid]) -> tuple[np.ndarray, float] | None:
+    """Unit directions (2, 2) of the two true surfaces through the surveyed corner, and the
+    length of the shorter of the two longest edges carrying them (None: not a corner)."""
     a, b = solid_edges(solids)
     if a.shape[0] == 0:
         return None
@@ -276,13 +286,17 @@ def _corner_lines(feature: Feature, solids: Sequence[Solid]) -> np.ndarray | Non
     if on.size < 2:
         return None
     d = b[on] - a[on]
+    length = np.hypot(*d.T)
     ang = np.mod(np.arctan2(d[:, 1], d[:, 0]), np.pi)
-    first = ang[0]
-    diff = np.abs(np.angle(np.exp(2j * (ang - first)))) / 2  # angle between lines, 0..pi/2
-    k = int(np.argmax(diff))
-    if diff[k] < math.radians(10):
+    # angle between each edge's line and the first one's, in 0..pi/2
+    diff = np.abs(np.angle(np.exp(2j * (ang - ang[0])))) / 2
+    second = diff >= math.radians(10)
+    if not second.any():
         return None
-    return np.array([[math.cos(first), math.sin(first)], [math.cos(ang[k]), math.sin(ang[k])]])
+    i = int(np.argmax(np.where(~second, length, -1.0)))
+    j = int(np.argmax(np.where(second, length, -1.0)))
+    dirs = np.array([[math.cos(ang[i]), math.sin(ang[i])], [math.cos(ang[j]), math.sin(ang[j])]])
+    return dirs, float(min(length[i], length[j]))
 
 
 def _tls_line(points: np.ndarray, fallback_dir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -299,22 +313,25 @@ def _tls_line(points: np.ndarray, fallback_dir: np.ndarray) -> tuple[np.ndarray,
 
 def extract_corner(cells: np.ndarray, feature: Feature, solids: Sequence[Solid], radius: float):
     """Corner position in F from the occupied cells near it, or None (see module docstring)."""
-    dirs = _corner_lines(feature, solids)
-    if dirs is None:
+    found = _corner_lines(feature, solids)
+    if found is None:
         return None
+    dirs, edge = found
     q = np.array([feature.x, feature.y])
-    near = cells[np.hypot(*(cells - q).T) <= radius]
+    near = cells[np.hypot(*(cells - q).T) <= min(radius, edge / 2)]
     if near.shape[0] < 2:
         return None
-    normals = np.stack([[-dirs[0, 1], dirs[0, 0]], [-dirs[1, 1], dirs[1, 0]]])
-    off = np.abs((near - q) @ normals.T)  # perpendicular distance to each true line
-    group = np.argmin(off, axis=1)
-    lines = []
-    for g in (0, 1):
-        pts = near[group == g]
-        if pts.shape[0] == 0:
+    lines = [(q, dirs[0]), (q, dirs[1])]
+    group = None
+    for _ in range(CORNER_ITERATIONS):  # assign to the nearer line, refit, until stable
+        off = np.column_stack([np.abs((near - p) @ np.array([-d[1], d[0]])) for p, d in lines])
+        new_group = np.argmin(off, axis=1)
+        if group is not None and np.array_equal(new_group, group):
+            break
+        group = new_group
+        if not ((group == 0).any() and (group == 1).any()):
             return None
-        lines.append(_tls_line(pts, dirs[g]))
+        lines = [_tls_line(near[group == g], dirs[g]) for g in (0, 1)]
     (p1, d1), (p2, d2) = lines
     mat = np.column_stack([d1, -d2])
     if abs(np.linalg.det(mat)) < math.sin(math.radians(10)):
@@ -323,24 +340,50 @@ def extract_corner(cells: np.ndarray, feature: Feature, solids: Sequence[Solid],
     return p1 + s * d1
 
 
+def _feature_cells(
+    cells: np.ndarray, feature: Feature, solids: Sequence[Solid], owner: np.ndarray | None,
+    radius: float,
+) -> tuple[np.ndarray, Solid | None]:  # fmt: skip
+    """The cells belonging to a pillar / panel feature and its solid (see module docstring)."""
+    solid = _solid_at(feature, solids)
+    if solid is None or owner is None:
+        return cells[np.hypot(*(cells - [feature.x, feature.y]).T) <= radius], None
+    a, b = solid_edges([solid])
+    sel = (owner == solids.index(solid)) & (closest_on_segments(cells, a, b).distance <= radius)
+    return cells[sel], solid
+
+
 def extract_centroid(
     cells: np.ndarray,
     feature: Feature,
     solids: Sequence[Solid],
     owner: np.ndarray | None,
     radius: float,
-):
-    """Pillar / panel centre: centroid of the cells assigned to its solid, or None."""
-    solid = _solid_at(feature, solids)
-    q = np.array([feature.x, feature.y])
-    if solid is None or owner is None:
-        sel = np.hypot(*(cells - q).T) <= radius
-    else:
-        a, b = solid_edges([solid])
-        sel = (owner == solids.index(solid)) & (closest_on_segments(cells, a, b).distance <= radius)
-    if not sel.any():
+) -> np.ndarray | None:
+    """Pillar centre: centroid of the cells assigned to its solid, or None."""
+    own, _ = _feature_cells(cells, feature, solids, owner, radius)
+    return own.mean(axis=0) if own.shape[0] else None
+
+
+def extract_panel(
+    cells: np.ndarray,
+    feature: Feature,
+    solids: Sequence[Solid],
+    owner: np.ndarray | None,
+    radius: float,
+) -> np.ndarray | None:
+    """Panel face centre: mid-extent of its cells along the face, median offset across it."""
+    own, solid = _feature_cells(cells, feature, solids, owner, radius)
+    if own.shape[0] == 0:
         return None
-    return cells[sel].mean(axis=0)
+    if solid is None:
+        return own.mean(axis=0)
+    th = math.radians(solid.theta_deg + (0.0 if solid.length >= solid.width else 90.0))
+    u = np.array([math.cos(th), math.sin(th)])
+    v = np.array([-u[1], u[0]])
+    q = np.array([feature.x, feature.y])
+    along, across = (own - q) @ u, (own - q) @ v
+    return q + (along.min() + along.max()) / 2 * u + float(np.median(across)) * v
 
 
 def extract_features(
@@ -361,6 +404,8 @@ def extract_features(
     for f in features:
         if f.kind in ("corner_inner", "corner_outer"):
             pos = extract_corner(cells, f, solids, search_radius)
+        elif f.kind == "panel":
+            pos = extract_panel(cells, f, solids, owner, search_radius)
         else:
             pos = extract_centroid(cells, f, solids, owner, search_radius)
         if pos is not None:
@@ -401,6 +446,10 @@ def trial_values(trial: Trial, record: TrialRecord) -> dict[str, float]:
                    alignment_max=al.max, alignment_rotation=abs(al.rotation_deg),
                    alignment_translation=math.hypot(*al.translation))  # fmt: skip
     cells = occupied_points(grid, reg, threshold)
+    if registration_mode(trial) == "feature_fit":
+        if len(ids) < 2:
+            return out  # (c) needs the declared fit, which needs 2 features
+        cells = al.apply(cells)
     if solids and cells.shape[0]:
         try:
             se = surface_errors(cells, solids, grid.resolution, area=trial.area,
@@ -411,6 +460,15 @@ def trial_values(trial: Trial, record: TrialRecord) -> dict[str, float]:
             out.update(cell_distance_mean=se.mean, cell_distance_p95=se.p95,
                        cell_distance_max=se.max, coverage=se.coverage)  # fmt: skip
     return out
+
+
+def registration_mode(trial: Trial) -> str:
+    """The declared registration for (c): ``identity`` or ``feature_fit`` (the plan's
+    ``registration``; default identity when the configuration does not say)."""
+    mode = str((trial.configuration or {}).get("registration", "identity"))
+    if mode not in ("identity", "feature_fit"):
+        raise MetricError(f"trial {trial.trial_id}: unknown map registration {mode!r}")
+    return mode
 
 
 UNITS = {"pair_error_relative": "%", "coverage": "1", "features_found": "1",
