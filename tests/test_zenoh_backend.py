@@ -25,6 +25,13 @@ pytestmark = pytest.mark.zenoh
 SPEED = 6.0
 
 
+def assert_attained(attained: np.ndarray, command: tuple, metres: float = 0.01) -> None:
+    """Within the emulator's expected range: 1 cm (its arrival threshold 5 mm plus mocap
+    noise 0.5 mm) and 0.2 deg (mocap noise 0.05 deg averaged over 0.5 s)."""
+    assert attained[:2] == pytest.approx(command[:2], abs=metres)
+    assert attained[2] == pytest.approx(command[2], abs=0.2)
+
+
 def free_endpoint() -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -65,7 +72,7 @@ def test_pose_trial_through_a_router(router: str, convention: str) -> None:
     finally:
         server.stop()
     assert record.termination == "goal_reached" == again.termination
-    assert record.attained == pytest.approx(np.array([[2.0, 0.0, 0.0]]), abs=0.01)
+    assert_attained(record.attained[0], (2.0, 0.0, 0.0))
     gt = record.ground_truth
     assert gt[0, 1:3] == pytest.approx([0.0, 0.0], abs=0.005)
     assert record.extras["ground_truth_rate_hz"] == pytest.approx(100.0, rel=0.05)
@@ -92,6 +99,25 @@ def test_obstacle_detection_trial_stops_in_front_of_the_object(router: str) -> N
     assert front == pytest.approx(1.5 - 0.035 - CLEARANCE, abs=0.02)
 
 
+class _Blind(KinematicRobot):
+    blind = True
+
+
+def test_contact_with_an_obstacle_is_an_event(router: str) -> None:
+    prof = profile("rmw_zenoh")
+    o2 = Solid("O2", "obstacle", "cylinder", 1.5, 0.0, 0.0, 0.2, 0.2, 0.0, 0.2)
+    trial = replace(pose_trial("oa-1"), clause="obstacle_avoidance", objects=(o2,))
+    server = serve(router, prof, _Blind)
+    try:
+        with backend(router, prof) as be:
+            record = be.execute(trial, deadline=30)
+    finally:
+        server.stop()
+    assert record.termination == "stopped"
+    (contact,) = record.contacts()
+    assert contact.detail == "O2" and 0.5 < contact.t < record.duration
+
+
 def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
     prof = profile("ros2dds")
     trial = replace(
@@ -112,7 +138,7 @@ def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
     reached = [e for e in record.events if e.kind == "goal_reached"]
     assert [e.detail for e in reached] == ["0", "1"]
     assert np.isnan(record.attained[0]).all()
-    assert record.attained[1] == pytest.approx([1.5, 1.0, 90.0], abs=0.02)
+    assert_attained(record.attained[1], (1.5, 1.0, 90.0), 0.02)
     assert server.goals_received == 2
 
 
@@ -134,7 +160,7 @@ def test_robot_is_driven_back_to_p0_before_the_trial(router: str) -> None:
         server.stop()
     assert server.goals_received == 2  # P0, then P1
     assert record.ground_truth[0, 1] == pytest.approx(0.0, abs=0.05)
-    assert record.attained[0, 0] == pytest.approx(2.0, abs=0.01)
+    assert_attained(record.attained[0], (2.0, 0.0, 0.0))
 
 
 def test_operator_return_is_prompted_and_refused_placement_aborts(router: str) -> None:
@@ -222,7 +248,7 @@ def test_a_robot_described_only_by_a_lab_profile_completes_a_pose_trial(tmp_path
     assert record.termination == "goal_reached"
     assert "world" not in record.extras
     assert record.extras["ground_truth_key"] == "courier/vrpn_mocap/rb1/pose"
-    assert record.attained[0] == pytest.approx([2.0, 0.0, 0.0], abs=0.01)
+    assert_attained(record.attained[0], (2.0, 0.0, 0.0))
 
 
 def test_robot_process_killed_mid_run_and_restarted(router: str, tmp_path) -> None:
@@ -264,4 +290,4 @@ def test_robot_process_killed_mid_run_and_restarted(router: str, tmp_path) -> No
     assert first.termination == "goal_reached"
     assert info.value.record.ground_truth.shape[0] > 0
     assert after.termination == "goal_reached"
-    assert after.attained[0] == pytest.approx([2.0, 0.0, 0.0], abs=0.01)
+    assert_attained(after.attained[0], (2.0, 0.0, 0.0))

@@ -38,6 +38,9 @@ def _radius(o: Solid) -> float:
 
 
 class KinematicRobot:
+    blind = False
+    """A blind robot does not see obstacles: it drives on until it touches one, then halts."""
+
     def __init__(self, plan: object, trial: Trial, seed: int) -> None:
         self.trial = trial
         self.x, self.y, self.th = trial.start
@@ -57,7 +60,7 @@ class KinematicRobot:
         """Distance the robot may still drive before keeping CLEARANCE to an obstacle."""
         c, s = math.cos(math.radians(self.th)), math.sin(math.radians(self.th))
         free = math.inf
-        for o in self.obstacles:
+        for o in [] if self.blind else self.obstacles:
             dx, dy = o.x - self.x, o.y - self.y
             along, across = c * dx + s * dy, -s * dx + c * dy
             r = _radius(o)
@@ -65,9 +68,19 @@ class KinematicRobot:
                 free = min(free, along - r - self.front - CLEARANCE)
         return free
 
+    def _touching(self) -> tuple[str, ...]:
+        return tuple(
+            o.id
+            for o in self.obstacles
+            if math.hypot(o.x - self.x, o.y - self.y) <= _radius(o) + self.front + 1e-3
+        )
+
     def step(self, dt: float) -> State:
         self.t += dt
-        if self.goal is not None:
+        contacts = self._touching()
+        if contacts:
+            self.v = 0.0
+        elif self.goal is not None:
             gx, gy, gth = self.goal
             dist = math.hypot(gx - self.x, gy - self.y)
             if dist > 0.005:
@@ -88,7 +101,7 @@ class KinematicRobot:
                     err = _wrap(gth - self.th)
                     self.th = _wrap(self.th + max(-TURN * dt, min(TURN * dt, err)))
         pose = (self.x, self.y, self.th)
-        return State(self.t, pose, pose, (self.v, 0.0, 0.0))
+        return State(self.t, pose, pose, (self.v, 0.0, 0.0), contacts)
 
     def occupancy_map(self) -> OccupancyGrid | None:
         if self.trial.clause != "mapping":

@@ -42,11 +42,11 @@ from isoplan.spec.lab_profile import LabProfile, load_lab_profile
 from isoplan.spec.trial import Event, OccupancyGrid, Pose2, Trial, TrialRecord
 
 from .frames import Planar
-from .keys import TRIAL_CHANNEL, Attacher, KeyScheme
+from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
 from .link import LinkSettings, open_session
 from .operator import Operator
 from .sensors import SENSORS
-from .streams import LatestStream, PoseStream
+from .streams import EventStream, LatestStream, PoseStream
 
 POLL = 0.01
 """s between two checks of the trial loop (wall clock)."""
@@ -87,6 +87,7 @@ class ZenohBackend(Backend):
             Capability.ODOMETRY,
             Capability.MAP,
             Capability.CONDITIONS,
+            Capability.CONTACT,
         }
     )
     parallel: ClassVar[bool] = False
@@ -108,6 +109,7 @@ class ZenohBackend(Backend):
         self.odom: PoseStream | None = None
         self.map: LatestStream | None = None
         self.sensors: dict[str, LatestStream] = {}
+        self.observer: EventStream | None = None
 
     # --- lifecycle --------------------------------------------------------------------
 
@@ -133,6 +135,9 @@ class ZenohBackend(Backend):
                 self.sensors[sensor.condition] = self._subscribe(
                     LatestStream(topic, "", sensor.msgtype, attached, sensor.read)
                 )
+        key = self.keys.isoplan_key(EVENT_CHANNEL)
+        self.observer = EventStream(EVENT_CHANNEL, key)
+        self._entities.append(self._session.declare_subscriber(key, self.observer))
         self._goal_pub = self._session.declare_publisher(
             self.keys.publish_key(topics.goal, rosio.POSE_STAMPED)
         )
@@ -181,7 +186,7 @@ class ZenohBackend(Backend):
         return None
 
     def _check_protocol(self) -> None:
-        streams = [self.ground_truth, self.odom, self.map, *self.sensors.values()]
+        streams = [self.ground_truth, self.odom, self.map, self.observer, *self.sensors.values()]
         for stream in streams:
             if stream is not None and stream.error is not None:
                 error, stream.error = stream.error, None
@@ -469,7 +474,12 @@ class _TrialRun:
             od_stamps, od_rows = b.odom.since(self.t0_ns)
             if od_stamps.size:
                 odometry = np.column_stack([(od_stamps - self.t0_ns) / 1e9, od_rows[:, 1:4]])
-        events = [Event(0.0, "operator", text) for text in self.pre_events] + self.events
+        observed = [
+            Event((stamp - self.t0_ns) / 1e9, kind, detail)
+            for stamp, kind, detail in b.observer.since(self.t0_ns)
+        ]
+        events = [Event(0.0, "operator", text) for text in self.pre_events]
+        events += sorted(self.events + observed, key=lambda e: e.t)
         duration = float(t[-1]) if t.size else 0.0
         return TrialRecord(
             trial_id=trial.trial_id,

@@ -32,6 +32,8 @@ _ATTACHMENT = struct.Struct("<qqB16s")
 
 TRIAL_CHANNEL = "isoplan/trial"
 """Key (under the namespace) of the emulated operator channel: a query carrying a Trial's JSON."""
+EVENT_CHANNEL = "isoplan/events"
+"""Key (under the namespace) of the lab's observer: ``std_msgs/String`` JSON events (contacts)."""
 FAULT_CHANNEL = "isoplan/sim/fault"
 """Key (under the namespace) on which tests inject faults into ``isoplan sim-robot``."""
 

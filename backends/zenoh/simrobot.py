@@ -35,11 +35,9 @@ from isoplan.spec.lab_profile import LabProfile
 from isoplan.spec.trial import OccupancyGrid, Pose2, Trial
 
 from .frames import Planar
-from .keys import FAULT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
+from .keys import EVENT_CHANNEL, FAULT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
 from .link import LinkSettings, open_session
 from .sensors import SENSORS
-
-EVENT_CHANNEL = "isoplan/events"
 
 
 class RobotModel(Protocol):

@@ -149,3 +149,31 @@ class LatestStream(_Base):
         value = self._convert(msg)
         with self.lock:
             self.value = value
+
+
+class EventStream(_Base):
+    """``std_msgs/String`` JSON events ``{"stamp_ns", "kind", "detail"}`` of the lab's
+    observer channel (contacts seen by a bumper, a light curtain or the operator)."""
+
+    def __init__(self, topic: str, key: str) -> None:
+        super().__init__(topic, key, rosio.STRING, False)
+        self.events: list[tuple[int, str, str]] = []
+
+    def _take(self, msg: Any, recv_ns: int) -> None:
+        import json
+
+        try:
+            data = json.loads(rosio.decode_string(msg))
+            event = (
+                int(data.get("stamp_ns", recv_ns)),
+                str(data["kind"]),
+                str(data.get("detail", "")),
+            )
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise BackendProtocolError(f"not an isoplan event (JSON with kind): {exc}") from exc
+        with self.lock:
+            self.events.append(event)
+
+    def since(self, since_ns: int) -> list[tuple[int, str, str]]:
+        with self.lock:
+            return [e for e in self.events if e[0] >= since_ns]
