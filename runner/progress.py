@@ -55,11 +55,20 @@ class PlainProgress(Observer):
         t = result.trial
         why = f" ({result.reason})" if result.reason else ""
         width = len(str(self.total))
-        self.out.write(
+        self._write(
             f"[{self.done:>{width}}/{self.total}] {t.clause} {t.configuration_key} "
-            f"#{t.repetition}: {result.outcome.value}{why}  eta {self.eta()}\n"
+            f"#{t.repetition}: {result.outcome.value}{why}  eta {self.eta()}"
         )
-        self.out.flush()
+
+    def _write(self, line: str) -> None:
+        """Print a line; a closed output (e.g. ``| head``) never stops the run."""
+        if self.out is None:
+            return
+        try:
+            self.out.write(line + "\n")
+            self.out.flush()
+        except (OSError, ValueError):
+            self.out = None  # type: ignore[assignment]
 
     def eta(self) -> str:
         if not self._done_here:
@@ -68,8 +77,7 @@ class PlainProgress(Observer):
         return _duration(rate * max(0, self.total - self.done))
 
     def note(self, text: str) -> None:
-        self.out.write(text + "\n")
-        self.out.flush()
+        self._write(text)
 
     @contextmanager
     def paused(self) -> Iterator[None]:

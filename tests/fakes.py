@@ -9,7 +9,8 @@ attempt (after the list runs out, ``ok``):
 - ``ok``: a record whose trajectory and attained poses are a pure function of the seed;
 - ``robot``: raises ``RobotFailure``; ``stuck``: a record ending with ``time_limit``;
 - ``abort``: raises ``TrialAborted``; ``protocol``: raises ``BackendProtocolError``;
-- ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4);
+- ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4 should);
+- ``flat``: ok, but records a 20 % battery (clause 4.1 shall: not fully charged);
 - ``crash``: the process exits at once (a worker dying).
 
 ``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial;
@@ -160,6 +161,8 @@ class FakeBackend(Backend):
             record.termination = "time_limit"
         if action == "hot":
             record.conditions["temperature_degC"] = 45.0
+        if action == "flat":
+            record.conditions["battery_pct"] = 20.0
         return record
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Iterable, Sequence
 from typing import Any, TextIO
 
@@ -81,7 +82,7 @@ def render_tables(metrics: Sequence[Any], out: TextIO) -> None:
             ("configuration", "left"), ("metric", "left"), ("value", "right"),
             ("unit", "left"), ("n", "right"), ("95 % CI", "right"),
         ):  # fmt: skip
-            table.add_column(name, justify=justify)  # type: ignore[arg-type]
+            table.add_column(name, justify=justify, overflow="fold")  # type: ignore[arg-type]
         for r in rows:
             if r["clause"] == clause:
                 ci = f"[{_fmt(r['ci_low'])}, {_fmt(r['ci_high'])}]"
@@ -102,4 +103,4 @@ def command(run: str, store_path: str, as_json: bool) -> None:
         click.echo(json.dumps(metric_rows(metrics), indent=2))
         return
     click.echo(f"run {row.id}: {row.robot or '?'} {row.firmware or ''} on {row.backend} ({row.status})")  # fmt: skip
-    render_tables(metrics, click.get_text_stream("stdout"))
+    render_tables(metrics, sys.stdout)

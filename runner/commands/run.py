@@ -211,7 +211,7 @@ def _get(obj: Any, *names: str) -> Any:
 
 
 def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool) -> int:  # fmt: skip
-    out = click.get_text_stream("stdout")
+    out = sys.stdout
     from isoplan.spec.validator import validate_conditions
 
     plan = prepared.plan

@@ -1,0 +1,192 @@
+"""``isoplan run / results / runs / backends`` end to end with the fake backend."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+from isoplan.runner.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+FAKE = "fakes:FakeBackend"
+
+
+def small_plan(tmp_path: Path, trials: int = 3, name: str = "plan.yaml", **changes) -> Path:
+    """plans/full.yaml reduced to clause 5 straight paths (2 loads x ``trials``)."""
+    data = yaml.safe_load((ROOT / "plans" / "full.yaml").read_text())
+    data["tests"] = {"pose": {"paths": ["straight"], "trials": trials}}
+    data["deviations"] = [{"rule": "5.3-trials-minimum", "what": f"{trials} pose trials", "reason": "fast tests"}]  # fmt: skip
+    data.update(changes)
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def run_cli(capsys, *args: str) -> tuple[int, str, str]:
+    code = main(list(args))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_run_prints_results_and_run_id_last(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "s.db"
+    code, out, err = run_cli(capsys, "run", str(small_plan(tmp_path)), "--backend", FAKE, "--store", str(store))  # fmt: skip
+    assert code == 0, err
+    lines = out.strip().splitlines()
+    rid = lines[-1].removeprefix("run: ")
+    assert lines[-1].startswith("run: ") and len(rid) == 20
+    assert "completed: completed 6" in out and "A_p" in out and "R_o" in out
+    assert (tmp_path / "s-runs" / f"{rid}.mcap").stat().st_size > 0
+
+    code, out, _ = run_cli(capsys, "results", rid, "--store", str(store), "--json")
+    rows = json.loads(out)
+    assert code == 0 and {r["metric"] for r in rows} >= {"A_p", "A_o", "R_p", "R_o"}
+    assert set(rows[0]) == {"clause", "configuration", "metric", "value", "unit", "n", "ci_low", "ci_high"}  # fmt: skip
+    assert {r["unit"] for r in rows} <= {"m", "deg", "s", "1"} and all(r["n"] == 3 for r in rows)
+
+    code, out, _ = run_cli(capsys, "runs", "--store", str(store))
+    assert code == 0 and rid in out and "Courier X" in out and "2.4.1" in out and "completed" in out
+
+    code, out, _ = run_cli(capsys, "results", "last", "--store", str(store))
+    assert code == 0 and "A_p" in out
+
+
+def test_resume_refuses_a_changed_plan_and_shows_the_change(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "s.db"
+    plan = small_plan(tmp_path)
+    run_cli(capsys, "run", str(plan), "--backend", FAKE, "--store", str(store), "--fail-fast", "-o", "script={\"order:1\": [\"robot\"]}")  # fmt: skip
+    before = store.read_bytes()
+    changed = small_plan(tmp_path, trials=4, name="changed.yaml")
+    code, out, err = run_cli(capsys, "run", str(changed), "--backend", FAKE, "--store", str(store), "--resume", "last")  # fmt: skip
+    assert code == 2 and "plan changed" in err and "trials: 3 -> 4" in err
+    assert store.read_bytes() == before
+    code, out, err = run_cli(capsys, "run", str(plan), "--backend", FAKE, "--store", str(store), "--resume", "last")  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(store) as db:
+        assert db.execute("SELECT COUNT(*), COUNT(DISTINCT trial_id) FROM trials").fetchone() == (6, 6)  # fmt: skip
+        assert db.execute("SELECT status, resumes FROM runs").fetchone() == ("completed", 1)
+    assert len(list((tmp_path / "s-runs").glob("*.mcap"))) == 2  # a new segment on resume
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["results", "20000101T000000-0000"], "no run 20000101T000000-0000"),
+        (["runs"], "not an isoplan store"),
+        (["results", "last"], "not an isoplan store"),
+    ],
+)
+def test_bad_store_inputs_exit_2(tmp_path: Path, capsys, args, message) -> None:
+    store = tmp_path / "s.db"
+    if "no run" in message:
+        main(["run", str(small_plan(tmp_path)), "--backend", FAKE, "--store", str(store)])
+    else:
+        store.write_text("not a database")
+    before = store.read_bytes()
+    code, _, err = run_cli(capsys, *args, "--store", str(store))
+    assert code == 2 and message in err and "Traceback" not in err
+    assert store.read_bytes() == before
+
+
+def test_run_into_a_bad_store_exits_2_and_writes_nothing(tmp_path: Path, capsys) -> None:
+    plan = str(small_plan(tmp_path))
+    bad = tmp_path / "notes.db"
+    bad.write_text("not a database")
+    code, _, err = run_cli(capsys, "run", plan, "--backend", FAKE, "--store", str(bad))
+    assert code == 2 and "not an isoplan store" in err and bad.read_text() == "not a database"
+    code, _, err = run_cli(capsys, "run", plan, "--backend", FAKE, "--store", "/proc/isoplan.db")
+    assert code == 2 and "not writable" in err
+    code, _, err = run_cli(capsys, "run", plan, "--backend", FAKE, "--store", str(tmp_path / "new.db"), "--resume", "last")  # fmt: skip
+    assert code == 2 and "no store" in err and not (tmp_path / "new.db").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.db", "plan.yaml"]
+
+
+def test_backend_lacking_a_clause_is_refused_before_the_run(tmp_path: Path, capsys) -> None:
+    data = {"pose": {"paths": ["straight"], "trials": 2}, "path_deviation": {"paths": ["straight"], "trials": 2}}  # fmt: skip
+    plan = small_plan(tmp_path, tests=data)
+    code, _, err = run_cli(capsys, "run", str(plan), "--backend", "fakes:PoseOnlyBackend", "--store", str(tmp_path / "s.db"))  # fmt: skip
+    assert code == 2 and "lacks: path_deviation" in err
+    assert not (tmp_path / "s.db").exists()
+
+
+def test_conditions_after_each_trial_and_deviations_before(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "s.db"
+    script = json.dumps({"order:0": ["flat"]})
+    code, out, err = run_cli(capsys, "run", str(small_plan(tmp_path)), "--backend", FAKE, "--store", str(store), "-o", f"script={script}")  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(store) as db:
+        outcome, reason = db.execute("SELECT outcome, reason FROM trials ORDER BY position").fetchone()  # fmt: skip
+    assert outcome == "invalid_conditions" and "battery" in reason
+
+    bad = small_plan(tmp_path, name="bad.yaml", readiness={"assembled": True, "fully_charged": False, "operational": True})  # fmt: skip
+    code, _, err = run_cli(capsys, "run", str(bad), "--backend", FAKE, "--store", str(tmp_path / "b.db"))  # fmt: skip
+    assert code == 2 and "--accept-deviations" in err and not (tmp_path / "b.db").exists()
+    code, out, err = run_cli(capsys, "run", str(bad), "--backend", FAKE, "--store", str(tmp_path / "b.db"), "--accept-deviations")  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(tmp_path / "b.db") as db:
+        rows = db.execute("SELECT level, accepted FROM findings WHERE trial_id IS NULL AND level = 'error'").fetchall()  # fmt: skip
+    assert rows and all(a == 1 for _, a in rows)
+
+
+def test_jobs_needs_a_parallel_backend_and_operator_needs_yes(tmp_path: Path, capsys) -> None:
+    plan = str(small_plan(tmp_path))
+    code, _, err = run_cli(capsys, "run", plan, "--backend", "fakes:FakeOperatorBackend", "--jobs", "2", "--store", str(tmp_path / "s.db"))  # fmt: skip
+    assert code == 2 and "--jobs 2 is not allowed" in err
+    code, _, err = run_cli(capsys, "run", plan, "--backend", "fakes:FakeOperatorBackend", "--store", str(tmp_path / "s.db"))  # fmt: skip
+    assert code == 2 and "--yes" in err
+    code, out, err = run_cli(capsys, "run", plan, "--backend", "fakes:FakeOperatorBackend", "--yes", "--store", str(tmp_path / "s.db"))  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(tmp_path / "s.db") as db:
+        bys = {r[0] for r in db.execute("SELECT by FROM confirmations")}
+    assert bys == {"yes"}
+
+
+def test_backends_lists_versions_capabilities_and_import_errors(monkeypatch, capsys) -> None:
+    from importlib.metadata import EntryPoint
+
+    from isoplan.backends import registry
+
+    eps = {"fake": [EntryPoint("fake", FAKE, registry.GROUP)],
+           "broken": [EntryPoint("broken", "no_such_module_xyz:Backend", registry.GROUP)]}  # fmt: skip
+    monkeypatch.setattr(registry, "_entry_points", lambda: eps)
+    code, out, err = run_cli(capsys, "backends")
+    assert code == 0 and "Traceback" not in out + err
+    assert "fake" in out and "1.0" in out and "ground_truth" in out
+    assert "broken" in out and "cannot import backend module 'no_such_module_xyz'" in out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_cleanly_and_prints_the_resume_command(tmp_path: Path, sig) -> None:
+    plan = small_plan(tmp_path, trials=40)
+    store = tmp_path / "s.db"
+    cmd = [sys.executable, "-m", "isoplan.runner.cli", "run", str(plan), "--backend", "tests.fakes:FakeBackend", "--store", str(store), "-o", "sleep=0.05"]  # fmt: skip
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline:
+        time.sleep(0.05)
+        if store.exists():
+            with sqlite3.connect(f"file:{store}?mode=ro", uri=True) as db:
+                try:
+                    if db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL").fetchone()[0] >= 5:  # fmt: skip
+                        break
+                except sqlite3.Error:
+                    pass
+    os.kill(proc.pid, sig)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    lines = out.strip().splitlines()
+    rid = lines[-1].removeprefix("run: ")
+    assert lines[-1].startswith("run: ") and f"--resume {rid}" in lines[-2]
+    with sqlite3.connect(store) as db:
+        assert db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert db.execute("SELECT status FROM runs").fetchone()[0] == "interrupted"
+        done, records = db.execute("SELECT (SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL), (SELECT COUNT(*) FROM records)").fetchone()  # fmt: skip
+    assert 5 <= done < 80 and records == done  # nothing half-stored
