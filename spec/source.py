@@ -135,18 +135,27 @@ def _load_file(abspath: str, shown: str, stack: tuple[str, ...]) -> Document:
 def _decode(raw: bytes, shown: str) -> str:
     if b"\x00" in raw:
         offset = raw.index(b"\x00")
+        line = raw[:offset].count(b"\n") + 1
+        column = offset - (raw.rfind(b"\n", 0, offset) + 1) + 1
         raise PlanError(
-            Issue(f"not a text file (NUL byte at offset {offset}); a plan is UTF-8 YAML", shown)
+            Issue(
+                f"not a text file (NUL byte at offset {offset}); a plan is UTF-8 YAML",
+                file=shown,
+                line=line,
+                column=column,
+            )
         )
     try:
         return raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = raw[: exc.start].count(b"\n") + 1
+        column = exc.start - (raw.rfind(b"\n", 0, exc.start) + 1) + 1
         raise PlanError(
             Issue(
                 f"not UTF-8 text (invalid byte 0x{raw[exc.start]:02x} at offset {exc.start})",
                 file=shown,
                 line=line,
+                column=column,
             )
         ) from None
 

@@ -111,7 +111,9 @@ def _listify(value: Any) -> Any:
 
 def axis(item: Any) -> Any:
     """The type of a sweep axis: a list of ``item`` (a single value is taken as a list)."""
-    return Annotated[list[item], BeforeValidator(_listify)]
+    return Annotated[
+        list[item], BeforeValidator(_listify, json_schema_input_type=item | list[item])
+    ]
 
 
 def _check_load(value: Any) -> Any:

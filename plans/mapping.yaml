@@ -1,0 +1,9 @@
+# yaml-language-server: $schema=../schema/plan.schema.json
+isoplan: 1
+standard: ISO 18646-2:2024
+include: [labs/hall-a.yaml, robots/courier-x.yaml]
+name: Courier X - clause 10 mapping accuracy (CI size)
+description: One mapping trial of the default 8 L_U x 6 L_U area with its 16 features.
+tests:
+  mapping:
+    trials: 1
