@@ -9,6 +9,7 @@ moves every attained pose (a firmware with a position bias); ``seed`` changes th
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -298,13 +299,13 @@ def synthetic_run(
     eligible = []
     with Store(store_path) as store:
         run_id = store.create_run(
-            trials=trials, plan_text=text, plan_json=text, plan_hash=f"sha256:{hash(text) & 0xFFFF:04x}synthetic",
+            trials=trials, plan_text=text, plan_json=text, plan_hash=hashlib.sha256(text.encode()).hexdigest(),
             backend="synthetic", backend_version="1", name=plan["name"], robot="Courier X",
             firmware=firmware, site="test hall",
             findings=[{"rule": "4.2-illumination", "clause": "4.2", "level": "warning",
                        "message": "illumination 1200 lx above 1000 lx"}],
-            options={"defaults_used": ["tests.pose.trials = 30 [default]",
-                                       "tests.obstacle_detection.speed_drop_ratio = 0.9 [default]"]},
+            options={"defaults_used": ["tests.pose.trials",
+                                       "tests.obstacle_detection.speed_drop_ratio"]},
         )  # fmt: skip
         for trial, record in pairs:
             outcome, reason = bad.get(trial.trial_id, (Outcome.COMPLETED, ""))

@@ -201,17 +201,25 @@ def _deviations(plan: Mapping[str, Any]) -> Iterable[Mapping[str, Any]]:
 
 
 def defaults_used(run: Any, plan: Mapping[str, Any]) -> list[Any]:
-    """Every [default] the run used: from the run's options if stored, else by recompiling."""
+    """Every [default] the run used (dotted plan paths), from the run or by recompiling.
+
+    The compiler's ``Schedule.defaults_used`` is recomputed from the stored plan text, with
+    includes resolved beside the original plan file; if that no longer compiles here, the
+    single entry says so rather than claiming that no default was used.
+    """
     options = getattr(run, "options", None) or {}
     if "defaults_used" in options:
         return list(options["defaults_used"])
     from isoplan.spec.compiler import compile_plan
-    from isoplan.spec.plan import load_plan
+    from isoplan.spec.plan import load_plan_text
 
+    path = getattr(run, "plan_path", None)
+    base = str(Path(path).parent) if path else None
     try:
-        schedule = compile_plan(load_plan(run.plan_text))
-    except PlanError:
-        return []
+        schedule = compile_plan(load_plan_text(run.plan_text, path or "<stored plan>", base))
+    except PlanError as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        return [f"(unknown: the stored plan does not compile here: {first})"]
     return [_plain_default(d) for d in schedule.defaults_used]
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from isoplan.runner.report.data import Acceptance, ClauseSection, MetricRow
+from isoplan.runner.report.names import canonical
 
 
 def base_configuration(metric_configuration: str) -> str:
@@ -34,7 +35,8 @@ def check_configuration(section: ClauseSection, configuration: str) -> list[Chec
         rows = tuple(
             m
             for m in section.metrics
-            if m.name == acc.metric and base_configuration(m.configuration) == configuration
+            if m.name == canonical(acc.metric)
+            and base_configuration(m.configuration) == configuration
         )
         if not rows:
             checks.append(Check(configuration, acc, rows, False, f"{acc.metric} was not computed"))

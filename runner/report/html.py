@@ -246,11 +246,25 @@ def _findings(report: ReportData) -> str:
 def _defaults(report: ReportData) -> str:
     if not report.defaults_used:
         return "<p>No project [default] was used: every value came from the plan.</p>"
-    items = "".join(f"<li>{_value(d)}</li>" for d in report.defaults_used)
+    rows = "".join(
+        f"<tr><td><code>{escape(str(d))}</code></td><td>{_value(_at(report.plan, d))}</td></tr>"
+        for d in report.defaults_used
+    )
     return (
         "<p>Values the standard does not fix and the plan did not set; "
-        f"the project's documented defaults were used:</p><ul>{items}</ul>"
+        "the project's documented [default]s were used (any of them may be set in the plan):</p>"
+        f"<table><tr><th>Plan field</th><th>Value used</th></tr>{rows}</table>"
     )
+
+
+def _at(plan: Mapping[str, Any], path: Any) -> Any:
+    """The value at a dotted plan path (``tests.pose.trials``), or empty if not in the plan."""
+    node: Any = plan
+    for part in str(path).split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return ""
+        node = node[part]
+    return node
 
 
 def display(value: float | None, unit: str) -> tuple[str, str]:

@@ -38,6 +38,7 @@ def render_svg(figure: Figure) -> str:
         fig.savefig(buf, format="svg", metadata={"Date": None, "Creator": None})
     text = buf.getvalue()
     text = text[text.index("<svg") :]
+    text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.S)  # RDF licence block
     return re.sub(r"<!--.*?-->", "", text, flags=re.S)
 
 

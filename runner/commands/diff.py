@@ -1,0 +1,53 @@
+"""``isoplan diff RUN_A RUN_B``: compare two runs metric by metric, with statistics.
+
+Exit status: 1 when any metric regressed (worse, significant after Holm's correction, and
+beyond its threshold), 0 otherwise, 2 on bad input (unknown run, runs not comparable,
+malformed threshold). RUN is a run id in the store or a path to a report.json.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from isoplan.runner.store import DEFAULT_STORE
+from isoplan.spec.errors import UsageError
+
+
+@click.command(name="diff")
+@click.argument("run_a")
+@click.argument("run_b")
+@click.option("--threshold", "thresholds", multiple=True, metavar="METRIC=AMOUNT", help="Smallest difference that counts, e.g. A_p=2mm, pose.R_o=0.5deg, travel_time_mean=10%; overrides the plan's diff.thresholds.")  # fmt: skip
+@click.option("--alpha", type=float, default=0.05, show_default=True, help="Significance level (family-wise, Holm).")  # fmt: skip
+@click.option("--test", "method", type=click.Choice(["welch", "mannwhitney"]), default="welch", show_default=True, help="Location test for distances, angles and times.")  # fmt: skip
+@click.option("--json", "as_json", is_flag=True, help="Print the diff as JSON.")
+@click.option("--html", "html_path", type=click.Path(dir_okay=False), default=None, help="Also write the diff as an HTML file.")  # fmt: skip
+@click.option("--all", "all_rows", is_flag=True, help="Show unchanged metrics in the table too.")
+@click.option("--store", "store_path", default=DEFAULT_STORE, show_default=True, help="The result store.")  # fmt: skip
+def command(
+    run_a: str,
+    run_b: str,
+    thresholds: tuple[str, ...],
+    alpha: float,
+    method: str,
+    as_json: bool,
+    html_path: str | None,
+    all_rows: bool,
+    store_path: str,
+) -> int:
+    """Compare RUN_B against the baseline RUN_A (run ids, 'last', or report.json files)."""
+    from isoplan.runner.diff.compare import diff_reports, parse_cli_thresholds
+    from isoplan.runner.diff.render import render_html, render_json, render_terminal
+    from isoplan.runner.report.assemble import load_report
+
+    cli = parse_cli_thresholds(thresholds)
+    a = load_report(run_a, store_path)
+    b = load_report(run_b, store_path)
+    diff = diff_reports(a, b, thresholds=cli, alpha=alpha, method=method)  # type: ignore[arg-type]
+    if html_path:
+        try:
+            Path(html_path).write_text(render_html(diff), encoding="utf-8")
+        except OSError as exc:
+            raise UsageError(f"cannot write {html_path}: {exc.strerror or exc}") from exc
+    click.echo(render_json(diff) if as_json else render_terminal(diff, all_rows=all_rows), nl=False)
+    return 1 if diff.regressions else 0

@@ -1,0 +1,111 @@
+"""Render a :class:`~isoplan.runner.diff.compare.Diff`: terminal table, JSON, or HTML.
+
+Formatting only: every number and mark is decided in compare.py. Values are shown in the
+report's display units (lengths in mm) via :func:`isoplan.runner.report.html.display`.
+"""
+
+from __future__ import annotations
+
+import json
+from html import escape
+
+from isoplan.runner.diff.compare import MARKS, Diff, DiffRow
+from isoplan.runner.report.html import CSS, display
+
+SYMBOL = {
+    "regression": "✗ regression",
+    "improvement": "✓ improvement",
+    "within_threshold": "~ within threshold",
+    "unchanged": "",
+    "changed": "≠ changed",
+    "untested": "? untested",
+    "only_a": "only in A",
+    "only_b": "only in B",
+}
+STYLE = {"regression": "bold red", "improvement": "green", "changed": "yellow"}
+
+
+def _cells(r: DiffRow) -> list[str]:
+    a, unit = display(r.a, r.unit)
+    b, _ = display(r.b, r.unit)
+    d, _ = display(r.delta, r.unit)
+    rel = "—" if r.rel_delta is None else f"{r.rel_delta * 100:+.1f} %"
+    thr = "—" if r.threshold is None else " ".join(display(r.threshold, r.unit))
+    p = "—" if r.p_adjusted is None else f"{r.p_adjusted:.3g}"
+    return [
+        r.clause, r.configuration, r.metric, unit, a, b, d, rel, r.test or "—", p, thr,
+        SYMBOL[r.mark],
+    ]  # fmt: skip
+
+
+HEADERS = [
+    "clause", "configuration", "metric", "unit", "A", "B", "Δ", "Δ rel", "test", "p (Holm)",
+    "threshold", "mark",
+]  # fmt: skip
+
+
+def _headline(diff: Diff) -> str:
+    a, b = diff.a, diff.b
+    return (
+        f"A {a.run_id} ({a.robot} {a.firmware}) vs B {b.run_id} ({b.robot} {b.firmware}): "
+        f"{len(diff.regressions)} regression(s), alpha {diff.alpha} with Holm correction"
+    )
+
+
+def render_terminal(diff: Diff, *, all_rows: bool = False) -> str:
+    """A table of the rows (only the notable ones unless ``all_rows``), as plain text."""
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table()
+    for h in HEADERS:
+        table.add_column(
+            h, justify="right" if h in {"A", "B", "Δ", "Δ rel", "p (Holm)"} else "left"
+        )
+    shown = [r for r in diff.rows if all_rows or r.mark not in {"unchanged"}]
+    for r in shown:
+        table.add_row(*_cells(r), style=STYLE.get(r.mark))
+    buf = io.StringIO()
+    console = Console(file=buf, width=200, force_terminal=False, color_system=None)
+    console.print(_headline(diff), markup=False)
+    for w in diff.comparability.warnings:
+        console.print(f"warning: {w}", markup=False)
+    if shown:
+        console.print(table)
+    hidden = len(diff.rows) - len(shown)
+    if hidden:
+        console.print(f"{hidden} unchanged metric(s) not shown (--all shows them)", markup=False)
+    return buf.getvalue()
+
+
+def render_json(diff: Diff) -> str:
+    """The diff as a JSON document (docs/diff.md)."""
+    return json.dumps(diff.to_json(), indent=1, allow_nan=False) + "\n"
+
+
+def render_html(diff: Diff) -> str:
+    """The diff as one self-contained HTML page."""
+    rows = "".join(
+        f'<tr class="{r.mark}">'
+        + "".join(
+            f'<td class="{"num" if i in (4, 5, 6, 7, 9) else ""}">{escape(c)}</td>'
+            for i, c in enumerate(_cells(r))
+        )
+        + "</tr>"
+        for r in diff.rows
+    )
+    warnings = "".join(f"<li>{escape(w)}</li>" for w in diff.comparability.warnings)
+    legend = "".join(f"<li><b>{escape(k)}</b>: {escape(v)}</li>" for k, v in MARKS.items())
+    css = CSS + "tr.regression td{background:#fde2e4}tr.improvement td{background:#e3f5e1}"
+    return (
+        '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+        f"<title>isoplan diff {escape(diff.a.run_id)} vs {escape(diff.b.run_id)}</title>"
+        f"<style>{css}</style></head><body><main>"
+        f"<h1>Firmware diff</h1><p class='sub'>{escape(_headline(diff))}</p>"
+        + (f"<h2>Warnings</h2><ul>{warnings}</ul>" if warnings else "")
+        + "<h2>Metrics</h2><table><tr>"
+        + "".join(f"<th>{escape(h)}</th>" for h in HEADERS)
+        + f"</tr>{rows}</table><h2>Marks</h2><ul>{legend}</ul></main></body></html>\n"
+    )
