@@ -66,8 +66,35 @@ def _iso_to_ns(stamp: str) -> int:
     return int(datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp() * 1e9)
 
 
+def last_stamp_ns(path: Path) -> int | None:
+    """The latest log time in an MCAP file, also when it was cut short (no summary)."""
+    from mcap.reader import make_reader
+    from mcap.records import Message
+    from mcap.stream_reader import StreamReader
+
+    try:
+        with open(path, "rb") as f:
+            summary = make_reader(f).get_summary()
+            if summary is not None and summary.statistics is not None:
+                return int(summary.statistics.message_end_time)
+    except Exception:
+        pass
+    latest = None
+    try:
+        with open(path, "rb") as f:
+            for record in StreamReader(f, skip_magic=False).records:
+                if isinstance(record, Message):
+                    latest = max(latest or 0, int(record.log_time))
+    except Exception:  # a truncated tail: keep what was read
+        pass
+    return latest
+
+
 class RunBag:
-    """Writes trial results of one run into one MCAP segment (opened on the first trial)."""
+    """Writes trial results of one run into one MCAP segment (opened on the first trial).
+
+    A new segment of a resumed run starts after the last message of the earlier ones.
+    """
 
     def __init__(self, path: str | Path, run_started: str) -> None:
         self.path = Path(path)
@@ -77,6 +104,10 @@ class RunBag:
         self._channels: dict[str, int] = {}
         self._next_offset_ns = 0
         self.error: str | None = None
+        earlier = [p for p in sorted(self.path.parent.glob(self.path.name.split(".")[0] + ".*mcap")) if p != self.path]  # fmt: skip
+        ends = [e for e in (last_stamp_ns(p) for p in earlier) if e is not None]
+        if ends:
+            self._next_offset_ns = max(ends) - self.run_start_ns + TRIAL_GAP_NS
 
     def _open(self) -> None:
         from mcap.writer import CompressionType, Writer
