@@ -192,6 +192,21 @@ class SimulatorSettings(_Strict):
         ge=0,
         description="m, safety margin around the footprint the planner keeps to obstacles.",
     )
+    planner_clearance: Metres = Field(
+        0.15,
+        ge=0,
+        description="m of extra clearance the planner prefers around obstacles (for path "
+        "tracking); dropped when only the bare inflation margin fits (narrow passages).",
+    )
+    slow_zone: Metres = Field(
+        0.5,
+        ge=0,
+        description="m between the footprint and a remembered obstacle below which the robot "
+        "slows to slow_speed (clauses 7 and 9).",
+    )
+    slow_speed: MetresPerSecond = Field(
+        0.35, gt=0, description="m/s, speed limit inside the slow zone."
+    )
     detection_margin: Metres = Field(
         0.05,
         ge=0,

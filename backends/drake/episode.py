@@ -29,6 +29,7 @@ def make_core(setup: SimSetup, trial: Trial) -> RobotCore:
             footprint=(float(trial.footprint[0]), float(trial.footprint[1])),
             bounds=_bounds(trial, world),
             seed=trial.seed,
+            lane=_passage_lane(trial),
         )
     mapper = None
     if behaviour.mapping:
@@ -51,6 +52,23 @@ def make_core(setup: SimSetup, trial: Trial) -> RobotCore:
     route = route_of(trial)
     core.set_route(route, final=route[-1] if route else None)
     return core
+
+
+def _passage_lane(
+    trial: Trial,
+) -> tuple[tuple[float, float], tuple[float, float], float] | None:
+    """Clause 9: the lane closed by the passage walls (outer faces), so no way round."""
+    if trial.clause != "narrow_passage" or not trial.command_poses:
+        return None
+    p0 = (float(trial.start[0]), float(trial.start[1]))
+    p1 = (float(trial.command_poses[-1][0]), float(trial.command_poses[-1][1]))
+    ux, uy = p1[0] - p0[0], p1[1] - p0[1]
+    n = math.hypot(ux, uy)
+    walls = [o for o in trial.objects if o.role == "wall"]
+    if n < 1e-9 or not walls:
+        return None
+    half = max(abs(-(o.x - p0[0]) * uy / n + (o.y - p0[1]) * ux / n) + o.width / 2 for o in walls)
+    return p0, p1, half
 
 
 def _bounds(trial: Trial, world: World) -> tuple[float, float, float, float]:

@@ -215,6 +215,7 @@ class RobotCore:
         self.lidar_on = (not self.cut.empty) or bool(self.landmarks) or self.behaviour.mapping
         self.last_scan: np.ndarray | None = None
         self.known_points = np.zeros((0, 2))
+        self.obstacle_gap = math.inf
         self._known_keys: set[tuple[int, int]] = set()
 
         # Mission.
@@ -308,8 +309,7 @@ class RobotCore:
                     # The bumper halts the robot at once.
                     self.wl = self.wr = self.cmd_l = self.cmd_r = 0.0
                     self.v_cmd = self.w_cmd = 0.0
-                    if self.phase != "halt":
-                        self._halt("contact")
+                    self._halt("contact")
 
     # ----------------------------------------------------------------- plant
     def _plant(self) -> None:
@@ -359,8 +359,10 @@ class RobotCore:
         ds = 0.5 * (dsl + dsr)
         dth = (om + self.gyro_bias + self.gyro_sd * s[2]) * dt
         self._predict(ds, dth)
-        self.ve = ds / dt
-        self.ome = dth / dt
+        # Speed estimates filtered over ~0.1 s (single encoder ticks are 0.1 mm).
+        f = dt / 0.1
+        self.ve += f * (ds / dt - self.ve)
+        self.ome += f * (dth / dt - self.ome)
 
     def _record_ground_truth(self, t: float, x: float, y: float, th: float) -> None:
         n = self._measure_noise.row()
@@ -400,25 +402,35 @@ class RobotCore:
         ]
 
     def _landmark_update(self, ranges: np.ndarray) -> None:
+        """Range-bearing EKF updates from the nearest visible landmarks (at most 4)."""
         prof = self.profile
-        max_r = self.settings.lidar.range
-        sr = prof.landmark_range_noise
-        sb = math.radians(prof.landmark_bearing_noise)
+        lid = self.settings.lidar
+        max_r = lid.range
+        half_fov = math.radians(lid.field_of_view / 2.0)
         angles = self.lidar.angles
         n_beams = len(angles)
+        a0 = float(angles[0])
+        da = float(angles[1] - angles[0])
+        seen = []
         for lx, ly in self.landmarks:
             dx, dy = lx - self.x, ly - self.y
             rng = math.hypot(dx, dy)
             if rng > max_r or rng < 0.2:
                 continue
             bearing = wrap(math.atan2(dy, dx) - self.th)
-            if self.settings.lidar.field_of_view < 360.0 and abs(bearing) > math.radians(
-                self.settings.lidar.field_of_view / 2
-            ):
+            if lid.field_of_view < 360.0 and abs(bearing) > half_fov:
                 continue
-            beam = int(np.argmin(np.abs(angles - bearing))) % n_beams
+            beam = round((bearing - a0) / da)
+            beam = beam % n_beams if lid.field_of_view >= 360.0 else min(max(beam, 0), n_beams - 1)
             if ranges[beam] < rng - 0.1:
                 continue  # occluded
+            seen.append((rng, bearing, lx, ly))
+        if not seen:
+            return
+        seen.sort()
+        sr = prof.landmark_range_noise
+        sb = math.radians(prof.landmark_bearing_noise)
+        for rng, bearing, lx, ly in seen[:4]:
             nz = self._landmark_noise.row()
             z_r = rng + prof.landmark_bias + sr * nz[0]
             z_b = bearing + sb * nz[1]
@@ -471,16 +483,34 @@ class RobotCore:
         b = self.behaviour
         if b.watch or b.replan or b.plan_at_start or b.mapping:
             pts = self.lidar.points(ranges, self.xe, self.ye, self.the)
-            if b.replan or b.plan_at_start:
-                self._remember(pts)
+            if (b.replan or b.plan_at_start) and len(self.known_points):
+                kp = self.known_points
+                d2 = (kp[:, 0] - self.xe) ** 2 + (kp[:, 1] - self.ye) ** 2
+                self.obstacle_gap = math.sqrt(float(d2.min())) - 0.5 * math.hypot(
+                    self.length, self.width
+                )
+            learned = (b.replan or b.plan_at_start) and self._remember(pts)
+            if learned and b.replan and self.phase == "drive" and self._route_blocked():
+                self.replans += 1
+                self.phase = "plan"
             if b.mapping and self.mapper is not None:
                 self.mapper.insert(ranges, self.lidar.angles, self.xe, self.ye, self.the)
             if b.watch and self.phase == "drive" and len(pts):
                 self._watch(pts)
 
-    def _remember(self, pts: np.ndarray) -> None:
+    def _route_blocked(self) -> bool:
+        """Do the remembered points now block the route ahead (footprint + inflation)?"""
+        infl = self.settings.inflation
+        poses = self._route_ahead(3.0)
+        hit = points_in_rectangles(
+            self.known_points, poses, self.length / 2.0 + infl, self.width / 2.0 + infl
+        )
+        return bool(hit[3:].any())
+
+    def _remember(self, pts: np.ndarray) -> int:
+        """Add new obstacle points (2 cm cells) to what the planner knows; returns how many."""
         if not len(pts):
-            return
+            return 0
         keys = np.floor(pts / 0.02).astype(np.int64)
         new = []
         for i, key in enumerate(map(tuple, keys.tolist())):
@@ -489,6 +519,7 @@ class RobotCore:
                 new.append(i)
         if new:
             self.known_points = np.vstack([self.known_points, pts[new]])
+        return len(new)
 
     def _watch(self, pts: np.ndarray) -> None:
         """Stop when a LiDAR return enters the path envelope ahead (clause 6)."""
@@ -680,6 +711,8 @@ class RobotCore:
                 px, py = nx.x, nx.y
         # The firmware anticipates its nominal motor lag when braking into a stop.
         rem_eff = max(0.0, rem - max(self.ve, 0.0) * self.settings.motor_lag)
+        if self.obstacle_gap < self.settings.slow_zone:
+            v_lim = min(v_lim, self.settings.slow_speed)
         v = min(
             v_lim,
             math.sqrt(2.0 * self.a_brake * rem_eff),
