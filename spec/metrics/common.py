@@ -98,15 +98,18 @@ def metric(
     name: str,
     value: float,
     unit: str,
-    samples: Sequence[float] | np.ndarray,
+    samples: tuple[float, ...] | Sequence[float] | np.ndarray,
     interval: Interval,
     version: str,
     better: Better,
     n: int | None = None,
 ) -> Metric:
     """Build a :class:`Metric`; ``n`` defaults to the number of samples."""
-    arr = np.asarray(samples, dtype=float).ravel()
-    count = int(arr.size if n is None else n)
+    if isinstance(samples, tuple):  # already converted (shared between metrics)
+        values = samples
+    else:
+        values = tuple(np.asarray(samples, dtype=float).ravel().tolist())
+    count = int(len(values) if n is None else n)
     lo, hi = interval
     return Metric(
         clause=clause,
@@ -119,7 +122,7 @@ def metric(
         ci_high=None if hi is None else float(hi),
         version=version,
         better=better,
-        samples=tuple(arr.tolist()),
+        samples=values,
         warning=few_trials_warning(count),
     )
 
@@ -187,7 +190,7 @@ def abs_mean_interval(samples: np.ndarray, confidence: float = CONFIDENCE) -> In
     if lo is None or hi is None:
         return None, None
     if lo <= 0.0 <= hi:
-        return 0.0, max(-lo, hi)
+        return 0.0, max(abs(lo), abs(hi))
     return min(abs(lo), abs(hi)), max(abs(lo), abs(hi))
 
 
@@ -206,13 +209,15 @@ def bootstrap_interval(
     *,
     resamples: int = BOOTSTRAP_RESAMPLES,
     confidence: float = CONFIDENCE,
+    estimate: float | None = None,
 ) -> Interval:
     """Seeded percentile bootstrap interval over the trials (rows) of ``data``.
 
     ``statistic`` maps a batch of resamples, shape ``(B, m, *data.shape[1:])``, to ``(B,)``.
     It is called once (vectorised). With n > :data:`BOOTSTRAP_MAX_N` an m-out-of-n bootstrap
-    is drawn and the percentile offsets from the full-sample estimate are scaled by
-    sqrt(m / n). (None, None) for fewer than 2 trials.
+    is drawn and the percentile offsets from the full-sample estimate (``estimate``, computed
+    with ``statistic`` when not given) are scaled by sqrt(m / n). (None, None) for fewer
+    than 2 trials.
     """
     x = np.asarray(data, dtype=float)
     n = x.shape[0]
@@ -221,12 +226,12 @@ def bootstrap_interval(
     rng = np.random.default_rng(seed_for(key))
     m = min(n, BOOTSTRAP_MAX_N)
     idx = rng.integers(0, n, size=(resamples, m))
-    stats = np.asarray(statistic(x[idx]), dtype=float)
+    stats = np.asarray(statistic(np.take(x, idx, axis=0)), dtype=float)
     a = 1.0 - confidence
     q_lo, q_hi = np.quantile(stats, [a / 2, 1 - a / 2])
     if m == n:
         return float(q_lo), float(q_hi)
-    full = float(np.asarray(statistic(x[None, ...]), dtype=float)[0])
+    full = estimate if estimate is not None else float(np.asarray(statistic(x[None]))[0])
     scale = math.sqrt(m / n)
     return full + scale * (float(q_lo) - full), full + scale * (float(q_hi) - full)
 

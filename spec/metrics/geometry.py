@@ -17,7 +17,7 @@ import numpy as np
 from isoplan.spec.errors import MetricError
 from isoplan.spec.trial import Solid
 
-CHUNK = 1 << 16
+CHUNK = 1 << 13
 """Points per chunk of :func:`closest_on_segments`."""
 CIRCLE_EDGES = 64
 """Segments of the polygon approximating a cylinder's outline in :func:`solid_edges`."""
@@ -45,34 +45,44 @@ def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Clo
     if a.shape[0] == 0:
         raise MetricError("no segments to measure against")
     n = p.shape[0]
-    dist = np.empty(n)
+    best = np.empty(n)
     seg = np.empty(n, dtype=np.intp)
-    par = np.empty(n)
     ax, ay = a[:, 0], a[:, 1]
     ux, uy = b[:, 0] - ax, b[:, 1] - ay
     ll = ux * ux + uy * uy
-    inv = np.where(ll > 0, 1.0 / np.where(ll > 0, ll, 1.0), 0.0)
-    for lo in range(0, n, CHUNK):
-        px = np.ascontiguousarray(p[lo : lo + CHUNK, 0])
-        py = np.ascontiguousarray(p[lo : lo + CHUNK, 1])
-        best = np.full(px.shape, np.inf)
-        best_s = np.zeros(px.shape, dtype=np.intp)
-        best_u = np.zeros(px.shape)
-        for s in range(a.shape[0]):
-            dx = px - ax[s]
-            dy = py - ay[s]
-            u = (dx * ux[s] + dy * uy[s]) * inv[s]
-            np.clip(u, 0.0, 1.0, out=u)
-            ex = dx - u * ux[s]
-            ey = dy - u * uy[s]
-            d2 = ex * ex + ey * ey
-            better = d2 < best
-            np.copyto(best, d2, where=better)
-            np.copyto(best_s, s, where=better)
-            np.copyto(best_u, u, where=better)
-        dist[lo : lo + CHUNK] = np.sqrt(best)
-        seg[lo : lo + CHUNK] = best_s
-        par[lo : lo + CHUNK] = best_u
+    inv = np.divide(1.0, ll, out=np.zeros_like(ll), where=ll > 0)
+    px_all = np.ascontiguousarray(p[:, 0])
+    py_all = np.ascontiguousarray(p[:, 1])
+    nseg = a.shape[0]
+    size = min(max(1, CHUNK // max(1, nseg // 4)), n)  # keep the (segments, chunk) block small
+    dx, dy, u, ey = (np.empty(size) for _ in range(4))
+    block = np.empty((nseg, size))
+    cols = np.arange(size)
+    for lo in range(0, n, size):
+        px, py = px_all[lo : lo + size], py_all[lo : lo + size]
+        k = px.size
+        cdx, cdy, cu, cey = dx[:k], dy[:k], u[:k], ey[:k]
+        for s in range(nseg):
+            d2 = block[s, :k]
+            np.subtract(px, ax[s], out=cdx)
+            np.subtract(py, ay[s], out=cdy)
+            np.multiply(cdx, ux[s] * inv[s], out=cu)
+            cu += cdy * (uy[s] * inv[s])
+            np.clip(cu, 0.0, 1.0, out=cu)
+            np.multiply(cu, ux[s], out=d2)
+            np.subtract(cdx, d2, out=d2)
+            np.multiply(cu, uy[s], out=cey)
+            np.subtract(cdy, cey, out=cey)
+            d2 *= d2
+            cey *= cey
+            d2 += cey
+        win = block[:, :k].argmin(axis=0)
+        seg[lo : lo + k] = win
+        best[lo : lo + k] = block[win, cols[:k]]
+    # the parameter on the winning segment, in one vectorised pass
+    par = ((px_all - ax[seg]) * ux[seg] + (py_all - ay[seg]) * uy[seg]) * inv[seg]
+    np.clip(par, 0.0, 1.0, out=par)
+    dist = np.sqrt(best, out=best)
     return Closest(dist, seg, par)
 
 

@@ -148,16 +148,18 @@ def pose_metrics(
         ]  # fmt: skip
     r = pose_characteristics(c, a)
     ro_lo, ro_hi = sd_interval(r.S_o, n)
+    z = tuple(r.z.tolist())  # shared by A_o and R_o
+    xy = a[:, :2]
     return [
         metric(name="A_p", value=r.A_p, unit="m", samples=r.position_error,
-               interval=bootstrap_interval(a[:, :2], _boot_a_p(c), key + "/A_p"), better="lower",
+               interval=bootstrap_interval(xy, _boot_a_p(c), key + "/A_p", estimate=r.A_p), better="lower",
                **common),
-        metric(name="A_o", value=r.A_o, unit="deg", samples=r.z,
+        metric(name="A_o", value=r.A_o, unit="deg", samples=z,
                interval=abs_mean_interval(r.z), better="lower", **common),
         metric(name="R_p", value=r.R_p, unit="m", samples=r.l,
-               interval=bootstrap_interval(a[:, :2], _boot_r_p, key + "/R_p"), better="lower",
+               interval=bootstrap_interval(xy, _boot_r_p, key + "/R_p", estimate=r.R_p), better="lower",
                **common),
-        metric(name="R_o", value=r.R_o, unit="deg", samples=r.z,
+        metric(name="R_o", value=r.R_o, unit="deg", samples=z,
                interval=(3 * ro_lo, 3 * ro_hi) if ro_lo is not None else (None, None),
                better="lower", **common),
     ]  # fmt: skip
