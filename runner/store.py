@@ -17,7 +17,7 @@ import secrets
 import socket
 import sqlite3
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 from datetime import UTC, datetime
@@ -31,7 +31,7 @@ from isoplan.spec.trial import Event, OccupancyGrid, Trial, TrialRecord
 
 from isoplan import __version__
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 DEFAULT_STORE = "isoplan.db"
 
 _SCHEMA = """
@@ -77,7 +77,7 @@ CREATE TABLE findings (
 CREATE TABLE metrics (
     run_id TEXT NOT NULL, clause TEXT NOT NULL, configuration TEXT NOT NULL, name TEXT NOT NULL,
     value REAL, unit TEXT, n INTEGER, ci_low REAL, ci_high REAL,
-    version TEXT, better TEXT, samples TEXT, warning TEXT,
+    version TEXT, better TEXT, samples TEXT, warning TEXT, position INTEGER NOT NULL,
     PRIMARY KEY (run_id, clause, configuration, name));
 CREATE VIEW run_summary AS
     SELECT r.id, r.robot, r.firmware, r.backend, r.status, r.started, r.ended,
@@ -91,8 +91,18 @@ CREATE VIEW run_summary AS
     FROM runs r LEFT JOIN trials t ON t.run_id = r.id GROUP BY r.id;
 """
 
-_MIGRATIONS: dict[int, str] = {}
-"""Forward migrations: ``_MIGRATIONS[v]`` turns schema v into v + 1."""
+
+def _migrate_1(db: sqlite3.Connection) -> None:
+    """v1 -> v2: metrics gained ``warning`` and ``position`` (computation order)."""
+    have = {r[1] for r in db.execute("PRAGMA table_info(metrics)")}
+    if "warning" not in have:
+        db.execute("ALTER TABLE metrics ADD COLUMN warning TEXT")
+    if "position" not in have:
+        db.execute("ALTER TABLE metrics ADD COLUMN position INTEGER NOT NULL DEFAULT 0")
+
+
+_MIGRATIONS: dict[int, Callable[[sqlite3.Connection], None]] = {1: _migrate_1}
+"""Forward migrations: ``_MIGRATIONS[v]`` turns schema v into v + 1 (in one transaction)."""
 
 
 def now() -> str:
@@ -256,8 +266,7 @@ class Store:
                 )
             with self._tx():
                 for v in range(version, SCHEMA_VERSION):
-                    for stmt in _statements(_MIGRATIONS[v]):
-                        self._db.execute(stmt)
+                    _MIGRATIONS[v](self._db)
                 self._db.execute("UPDATE schema_version SET version = ?", (SCHEMA_VERSION,))
 
     # -- lifecycle -------------------------------------------------------------------------
@@ -396,19 +405,19 @@ class Store:
     def store_metrics(self, run_id: str, metrics: Iterable[Any]) -> None:
         """Replace the run's metrics with ``metrics`` (``Metric`` objects) in one transaction."""
         rows = []
-        for m in metrics:
+        for position, m in enumerate(metrics):
             samples = getattr(m, "samples", None)
             rows.append(
                 (
                     run_id, m.clause, m.configuration, m.name, _float(m.value), m.unit, m.n,
                     _float(m.ci_low), _float(m.ci_high), m.version, m.better,
                     None if samples is None else json.dumps([_float(s) for s in samples]),
-                    getattr(m, "warning", None),
+                    getattr(m, "warning", None), position,
                 )
             )  # fmt: skip
         with self._tx():
             self._db.execute("DELETE FROM metrics WHERE run_id = ?", (run_id,))
-            self._db.executemany("INSERT INTO metrics VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
+            self._db.executemany("INSERT INTO metrics VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?)", rows)
 
     def finish_run(self, run_id: str, status: str) -> None:
         """Set the run's final status (completed, interrupted, stopped, error) and end time."""
@@ -503,7 +512,7 @@ class Store:
         return pairs
 
     def metrics(self, run_id: str) -> list[Any]:
-        """The run's stored ``Metric`` objects (with samples), sorted by clause, configuration, name."""
+        """The run's stored ``Metric`` objects (with samples), in the order they were computed."""
         from isoplan.spec.metrics.common import Metric
 
         accepted = {f.name for f in dataclass_fields(Metric)}
@@ -511,7 +520,7 @@ class Store:
         out = []
         for r in self._db.execute(
             "SELECT clause, configuration, name, value, unit, n, ci_low, ci_high, version, better,"
-            " samples, warning FROM metrics WHERE run_id = ? ORDER BY clause, configuration, name",
+            " samples, warning FROM metrics WHERE run_id = ? ORDER BY position",
             (rid,),
         ):
             d = dict(r)
@@ -578,15 +587,17 @@ class _Transaction:
         except sqlite3.Error as exc:
             raise StoreError(f"cannot write to the store: {exc}") from exc
 
-    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: object) -> None:  # fmt: skip
         if exc_type is None:
             try:
                 self._db.execute("COMMIT")
             except sqlite3.Error as e:
                 self._db.execute("ROLLBACK")
                 raise StoreError(f"cannot write to the store: {e}") from e
-        else:
-            self._db.execute("ROLLBACK")
+            return
+        self._db.execute("ROLLBACK")
+        if isinstance(exc, sqlite3.Error):
+            raise StoreError(f"cannot write to the store: {exc}") from exc
 
 
 def _statements(script: str) -> list[str]:

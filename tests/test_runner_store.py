@@ -100,7 +100,7 @@ def test_round_trip_of_runs_trials_records_and_metrics(tmp_path: Path) -> None:
         assert got.extras == {"latency_s": 0.012} and got.termination == "goal_reached"
         assert store.record(rid, trials[1].trial_id) is None
         back = store.metrics(rid)
-        assert [m.name for m in back] == ["A_p", "R_o"]
+        assert [m.name for m in back] == ["A_p", "R_o"]  # computation order
         assert (
             back[0].value == 0.0123 and back[0].samples[0] == 0.01 and np.isnan(back[0].samples[1])
         )
@@ -217,3 +217,22 @@ def test_documented_queries_run_on_a_store(tmp_path: Path) -> None:
         for stmt in (s.strip() for s in block.split(";")):
             if stmt and not stmt.startswith("."):
                 db.execute(stmt.replace(":run", f"'{rid}'")).fetchall()
+
+
+def test_a_version_1_store_is_migrated_forward(tmp_path: Path) -> None:
+    path = tmp_path / "s.db"
+    with Store(path) as store:
+        _new_run(store)
+    db = sqlite3.connect(path)
+    db.executescript(
+        "ALTER TABLE metrics DROP COLUMN position; ALTER TABLE metrics DROP COLUMN warning;"
+        "UPDATE schema_version SET version = 1;"
+    )
+    db.close()
+    with pytest.raises(StoreError, match="open it once read-write"):
+        Store(path, readonly=True)
+    with Store(path) as store:
+        assert store.run("last").robot == "X"
+    with Store(path, readonly=True) as store:
+        cols = {r[1] for r in store._db.execute("PRAGMA table_info(metrics)")}
+        assert {"warning", "position"} <= cols
