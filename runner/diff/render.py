@@ -10,7 +10,7 @@ import json
 from html import escape
 
 from isoplan.runner.diff.compare import MARKS, Diff, DiffRow
-from isoplan.runner.report.html import CSS, display
+from isoplan.runner.report.html import CSP, CSS, display
 
 SYMBOL = {
     "regression": "✗ regression",
@@ -101,6 +101,7 @@ def render_html(diff: Diff) -> str:
     css = CSS + "tr.regression td{background:#fde2e4}tr.improvement td{background:#e3f5e1}"
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'
         f"<title>isoplan diff {escape(diff.a.run_id)} vs {escape(diff.b.run_id)}</title>"
         f"<style>{css}</style></head><body><main>"
         f"<h1>Firmware diff</h1><p class='sub'>{escape(_headline(diff))}</p>"

@@ -211,10 +211,11 @@ def trajectories(pairs: Sequence[Pair], metrics: Sequence[MetricRow]) -> list[Fi
     figures = []
     for key, group in _by_configuration(pairs).items():
         trial = group[0][0]
-        reactions, contacts, paths = [], [], []
+        reactions, contacts, paths, finals = [], [], [], []
         for t, record in group:
             gt = ground_truth(record)
             paths.append(_thin(gt[:, 1:3]))
+            finals.append([float(v) for v in gt[-1, 1:4]])
             idx = reaction_index(t, record)
             if idx is not None:
                 reactions.append([float(gt[idx, 1]), float(gt[idx, 2])])
@@ -234,6 +235,7 @@ def trajectories(pairs: Sequence[Pair], metrics: Sequence[MetricRow]) -> list[Fi
                     "trajectories": paths,
                     "reactions": reactions,
                     "contacts": contacts,
+                    "final_poses": finals,
                 },
             )
         )

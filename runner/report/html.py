@@ -34,6 +34,9 @@ figcaption{font-size:12px;color:#444}nav{columns:2;font-size:12px}code{font-size
 .summary td{font-size:13px}
 """
 
+CSP = "default-src 'none'; style-src 'unsafe-inline'; img-src data:"
+"""Content-Security-Policy of the report: the browser fetches nothing, whatever it contains."""
+
 DISPLAY = {"m": ("mm", 1000.0, 2), "deg": ("°", 1.0, 3), "s": ("s", 1.0, 3), "%": ("%", 1.0, 2)}
 """Stored unit -> (displayed unit, factor, decimals): lengths are shown in mm."""
 
@@ -46,6 +49,7 @@ def render_html(report: ReportData) -> str:
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f'<meta http-equiv="Content-Security-Policy" content="{CSP}">',
         f"<title>{escape(title)}</title><style>{CSS}</style></head><body><main>",
         f"<h1>{escape(title)}</h1>",
         '<p class="sub">Navigation performance tests per ISO 18646-2:2024, '

@@ -31,7 +31,7 @@ def render_svg(figure: Figure) -> str:
     draw = _DRAWERS[figure.kind]
     params = {"svg.fonttype": "none", "svg.hashsalt": "isoplan", "font.size": 8}
     with matplotlib.rc_context(params):
-        fig = MplFigure(figsize=(7.2, 3.4), layout="constrained")
+        fig = MplFigure(figsize=(7.2, 3.4 * _rows(figure)), layout="constrained")
         draw(fig, figure.data)
         fig.suptitle(figure.title, fontsize=9)
         buf = io.StringIO()
@@ -40,6 +40,13 @@ def render_svg(figure: Figure) -> str:
     text = text[text.index("<svg") :]
     text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.S)  # RDF licence block
     return re.sub(r"<!--.*?-->", "", text, flags=re.S)
+
+
+def _rows(figure: Figure) -> int:
+    """Rows of panels: pose clusters are drawn three per row."""
+    if figure.kind == "pose_cluster":
+        return max(1, math.ceil(len(figure.data["poses"]) / 3))
+    return 1
 
 
 def _patches(ax: Any, objects: list[Mapping[str, Any]]) -> None:
@@ -70,6 +77,15 @@ def _patches(ax: Any, objects: list[Mapping[str, Any]]) -> None:
             ax.annotate(o["id"], (o["x"], o["y"]), fontsize=7, ha="center", va="center")
 
 
+def _gain(target: float, largest: float) -> float:
+    """A round exaggeration factor (1, 2, 5, 10, ...) that draws ``largest`` near ``target``."""
+    if largest <= 0 or largest >= target:
+        return 1.0
+    raw = target / largest
+    base = 10 ** math.floor(math.log10(raw))
+    return float(max(m * base for m in (1, 2, 5) if m * base <= raw))
+
+
 def _xy(ax: Any) -> None:
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x (m)")
@@ -84,8 +100,12 @@ def draw_pose_cluster(fig: Any, data: Mapping[str, Any]) -> None:
     from matplotlib.patches import Circle
 
     poses = data["poses"]
-    axes = fig.subplots(1, len(poses), squeeze=False)[0]
-    for ax, pose in zip(axes, poses, strict=True):
+    cols = min(3, len(poses))
+    grid = fig.subplots(math.ceil(len(poses) / cols), cols, squeeze=False)
+    axes = grid.ravel()
+    for ax in axes[len(poses) :]:
+        ax.set_visible(False)
+    for ax, pose in zip(axes, poses, strict=False):
         xc, yc, oc = pose["command"]
         att = np.asarray(pose["attained"], float)
         c, s = math.cos(math.radians(oc)), math.sin(math.radians(oc))
@@ -93,8 +113,7 @@ def draw_pose_cluster(fig: Any, data: Mapping[str, Any]) -> None:
         u, v = (c * dx + s * dy) * MM, (-s * dx + c * dy) * MM
         z = (att[:, 2] - oc + 180.0) % 360.0 - 180.0
         extent = max(float(np.abs(np.concatenate([u, v, [1.0]])).max()), 1.0)
-        gain = max(1.0, 30.0 / max(float(np.abs(z).max()), 1e-9))
-        gain = float(10 ** math.floor(math.log10(gain))) if gain > 1 else 1.0
+        gain = _gain(30.0, float(np.abs(z).max()))
         tick = 0.15 * extent
         ang = np.radians(z * gain)
         ax.plot([u, u + tick * np.cos(ang)], [v, v + tick * np.sin(ang)], color=COLOURS[0], lw=0.6)
@@ -111,8 +130,8 @@ def draw_pose_cluster(fig: Any, data: Mapping[str, Any]) -> None:
                 Circle((bu, bv), pose["R_p"] * MM, fill=False, ls="--", color=COLOURS[3], lw=0.8)
             )
             ax.set_title(
-                f"{pose['label']}: A_p {pose['A_p'] * MM:.1f} mm, "
-                f"R_p {pose['R_p'] * MM:.1f} mm, A_o {pose['A_o']:.2f}°",
+                f"{pose['label']}: A_p {pose['A_p'] * MM:.1f} mm, R_p {pose['R_p'] * MM:.1f} mm\n"
+                f"A_o {pose['A_o']:.2f}°, R_o {pose['R_o']:.2f}°, n = {len(att)}",
                 fontsize=7,
             )
         ax.set_aspect("equal", adjustable="datalim")
@@ -152,8 +171,11 @@ def draw_path_deviation(fig: Any, data: Mapping[str, Any]) -> None:
 
 
 def draw_trajectories(fig: Any, data: Mapping[str, Any]) -> None:
-    """Clauses 6 and 7: obstacles, commanded path, trajectories, reaction and contact points."""
+    """Clauses 6 and 7: obstacles, commanded path, trajectories, reaction and contact points,
+    and the robot's footprint where each trial ended (the stopping clearance of clause 6)."""
     import numpy as np
+    from matplotlib.patches import Rectangle
+    from matplotlib.transforms import Affine2D
 
     ax = fig.subplots()
     _patches(ax, data["objects"])
@@ -162,6 +184,13 @@ def draw_trajectories(fig: Any, data: Mapping[str, Any]) -> None:
     for i, traj in enumerate(data["trajectories"]):
         t = np.asarray(traj, float)
         ax.plot(t[:, 0], t[:, 1], lw=0.7, color=COLOURS[i % len(COLOURS)], alpha=0.7)
+    length, width = data["footprint"]
+    for i, (x, y, theta) in enumerate(data.get("final_poses", ())):
+        outline = Rectangle((-length / 2, -width / 2), length, width, fill=False, lw=0.5,
+                            ls="--", color=COLOURS[i % len(COLOURS)], alpha=0.6,
+                            label="footprint at the end" if i == 0 else None)  # fmt: skip
+        outline.set_transform(Affine2D().rotate_deg(theta).translate(x, y) + ax.transData)
+        ax.add_patch(outline)
     if data["reactions"]:
         r = np.asarray(data["reactions"], float)
         ax.scatter(r[:, 0], r[:, 1], s=14, color=COLOURS[1], zorder=4, label="reaction")
@@ -212,14 +241,17 @@ def draw_map_overlay(fig: Any, data: Mapping[str, Any]) -> None:
         ax.scatter(true[:, 0], true[:, 1], s=24, facecolors="none", edgecolors=COLOURS[2],
                    label="surveyed feature", zorder=4)  # fmt: skip
         mapped = [(f, f["mapped"]) for f in feats if f.get("mapped") is not None]
-        for f, (mx, my) in mapped:
-            err = math.hypot(mx - f["x"], my - f["y"]) * MM
-            ax.plot([f["x"], mx], [f["y"], my], color=COLOURS[3], lw=0.8)
-            ax.annotate(f"{f['id']} {err:.0f} mm", (mx, my), fontsize=6, color=COLOURS[3])
+        errors = [math.hypot(mx - f["x"], my - f["y"]) for f, (mx, my) in mapped]
+        span = max(float(np.ptp(true[:, 0])), float(np.ptp(true[:, 1])), 1.0)
+        gain = _gain(0.08 * span, max(errors, default=0.0))
+        for (f, (mx, my)), err in zip(mapped, errors, strict=True):
+            ax.annotate("", (f["x"] + gain * (mx - f["x"]), f["y"] + gain * (my - f["y"])),
+                        (f["x"], f["y"]), arrowprops={"arrowstyle": "->", "color": COLOURS[3],
+                                                      "lw": 1.0})  # fmt: skip
+            ax.annotate(f"{f['id']} {err * MM:.0f} mm", (f["x"], f["y"]), fontsize=6,
+                        color=COLOURS[3], xytext=(4, 4), textcoords="offset points")  # fmt: skip
         if mapped:
-            m = np.array([xy for _, xy in mapped], float)
-            ax.scatter(m[:, 0], m[:, 1], s=18, marker="+", color=COLOURS[3], label="mapped feature",
-                       zorder=5)  # fmt: skip
+            ax.plot([], [], color=COLOURS[3], label=f"feature error ×{gain:g}")
     ax.legend(fontsize=6, loc="upper right")
     _xy(ax)
 

@@ -1,0 +1,132 @@
+"""report.json (schema, round trip), junit.xml (acceptance) and the CSV files."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import jsonschema
+import pytest
+from isoplan.runner.cli import main
+from isoplan.runner.report import load_report
+from isoplan.runner.report.assemble import acceptance_of
+from isoplan.runner.report.data import ReportData
+from isoplan.runner.report.junit import junit_xml
+from isoplan.runner.report.schema import REPORT_SCHEMA, check_report
+from isoplan.runner.store import Store
+from isoplan.spec.errors import PlanError, StoreError
+from test_report_synthetic import synthetic_run
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, str]:
+    tmp = tmp_path_factory.mktemp("files")
+    db = tmp / "s.db"
+    run_id = synthetic_run(db)
+    assert main(["report", "last", "--store", str(db), "--out", str(tmp / "out")]) == 0
+    return tmp / "out", db, run_id
+
+
+def test_report_json_follows_its_schema(written: tuple[Path, Path, str]) -> None:
+    doc = json.loads((written[0] / "report.json").read_text(encoding="utf-8"))
+    jsonschema.validate(doc, REPORT_SCHEMA)
+    assert doc["provenance"]["run_id"] == written[2]
+    metrics = [m for c in doc["clauses"] for m in c["metrics"]]
+    assert {m["name"] for m in metrics} >= {"A_p", "R_p", "detection_rate", "success_rate"}
+
+
+def test_report_json_round_trips(written: tuple[Path, Path, str]) -> None:
+    out, db, run_id = written
+    doc = json.loads((out / "report.json").read_text(encoding="utf-8"))
+    again = ReportData.from_json(doc)
+    assert again.to_json() == doc
+    with Store(db, readonly=True) as store:
+        stored = {(m.clause, m.configuration, m.name): m for m in store.metrics(run_id)}
+    for m in again.metrics:
+        s = stored[m.key]
+        assert m.value == pytest.approx(s.value, nan_ok=True) and m.unit == s.unit
+        assert m.samples == pytest.approx(s.samples, nan_ok=True)
+
+
+@pytest.mark.parametrize(
+    "doc, message",
+    [
+        ([], "not a JSON object"),
+        ({"schema": "isoplan-report", "schema_version": 99}, "schema_version 99"),
+        (
+            {"schema": "isoplan-report", "schema_version": 1, "plan": {}, "clauses": []},
+            "provenance",
+        ),
+    ],
+)
+def test_a_foreign_report_json_is_refused(doc: object, message: str) -> None:
+    with pytest.raises(StoreError, match=message):
+        check_report(doc)
+
+
+def test_junit_one_case_per_configuration(written: tuple[Path, Path, str]) -> None:
+    root = ET.fromstring((written[0] / "junit.xml").read_text(encoding="utf-8"))
+    cases = {(c.get("classname"), c.get("name")): c for c in root.iter("testcase")}
+    report = load_report(str(written[0] / "report.json"), "unused.db")
+    expected = {(f"isoplan.{s.clause}", k.key) for s in report.clauses for k in s.configurations}
+    assert set(cases) == expected
+    # the synthetic robot meets A_p < 20 mm, R_p < 15 mm and detection_rate >= 90 %
+    assert root.get("failures") == "0"
+    assert cases[("isoplan.pose", "straight/none")].find("failure") is None
+
+
+def test_junit_fails_a_missed_threshold(written: tuple[Path, Path, str]) -> None:
+    report = load_report(str(written[0] / "report.json"), "unused.db")
+    doc = report.to_json()
+    doc["plan"]["tests"]["pose"]["accept"] = {"position_accuracy": "< 0.1 mm"}
+    pose = next(c for c in doc["clauses"] if c["clause"] == "pose")
+    pose["acceptance"] = [vars(a) for a in acceptance_of(doc["plan"], "pose")]
+    root = ET.fromstring(junit_xml(ReportData.from_json(doc)))
+    failures = [f for c in root.iter("testcase") for f in c.findall("failure")]
+    assert len(failures) == 2  # both pose configurations
+    assert "A_p" in failures[0].get("message", "") and "< 0.1 mm" in failures[0].get("message", "")
+    assert root.get("failures") == "2"
+
+
+def test_acceptance_limits_are_parsed_to_si() -> None:
+    plan = {"tests": {"pose": {"accept": {"A_p": "< 20 mm", "A_o": "<= 2 deg"}},
+                      "narrow_passage": {"accept": {"success_rate": ">= 80 %"}}}}  # fmt: skip
+    got = {a.metric: (a.op, a.limit, a.unit) for a in acceptance_of(plan, "pose")}
+    assert got == {"A_p": ("<", pytest.approx(0.02), "m"), "A_o": ("<=", 2.0, "deg")}
+    rate = acceptance_of(plan, "narrow_passage")[0]
+    assert (rate.limit, rate.unit) == (pytest.approx(0.8), "1")
+    with pytest.raises(PlanError, match="tests.pose.accept.A_p"):
+        acceptance_of({"tests": {"pose": {"accept": {"A_p": "20 mm"}}}}, "pose")
+
+
+def test_csv_per_clause(written: tuple[Path, Path, str]) -> None:
+    out = written[0]
+    report = load_report(str(out / "report.json"), "unused.db")
+    for section in report.clauses:
+        rows = list(csv.DictReader(io.StringIO((out / f"{section.clause}.csv").read_text())))
+        assert len(rows) == len(section.metrics)
+        assert {r["clause"] for r in rows} == {section.clause}
+        first = section.metrics[0]
+        assert rows[0]["metric"] == first.name and float(rows[0]["value"]) == pytest.approx(
+            first.value
+        )
+    trials = list(csv.DictReader(io.StringIO((out / "trials.csv").read_text())))
+    assert len(trials) == len(report.trials)
+    assert {t["reason"] for t in trials if t["outcome"] == "infrastructure_error"} == {
+        "ground truth gap of 0.8 s"
+    }
+
+
+def test_report_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["report", "last", "--store", str(tmp_path / "missing.db")]) == 2
+    assert "no store" in capsys.readouterr().err
+    assert main(["report", str(tmp_path / "nothing.json")]) == 2
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    db = tmp_path / "s.db"
+    synthetic_run(db)
+    assert main(["report", "last", "--store", str(db), "--out", str(blocker / "sub")]) == 2
+    assert "cannot write the report" in capsys.readouterr().err
