@@ -178,7 +178,7 @@ def test_renderers_show_the_same_rows() -> None:
     assert doc["regressions"] == 1 and len(doc["rows"]) == len(diff.rows)
     assert "✗ regression" in render_terminal(diff)
     page = render_html(diff)
-    assert page.count('<tr class="regression">') == 1 and "http" not in page
+    assert page.count('<tr class="regression">') == 1 and "://" not in page
 
 
 # -- the command line, on stored synthetic runs and on report.json files ----------------------
