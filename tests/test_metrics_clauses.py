@@ -204,3 +204,21 @@ def test_narrow_passage_results() -> None:
     assert narrowest.value == 0.8 and narrowest.unit == "m" and narrowest.n == 2
     # a run that stops at x = 0.99 m never reaches the passage
     assert math.isnan(traversal_time(t, make_record(t, straight_run(0.0)[:100])))
+
+
+def test_a_failed_trial_without_ground_truth_counts_as_failure() -> None:
+    ok = make_trial(trial_id="a0", clause="obstacle_avoidance", configuration_key="single",
+                    objects=(BLOCK,))  # fmt: skip
+    lost = make_trial(trial_id="a1", clause="obstacle_avoidance", configuration_key="single",
+                      objects=(BLOCK,))  # fmt: skip
+    det = detection_trial(9)
+    pas = passage_trial(9, 0.8)
+    empty = np.empty((0, 4))
+    pairs = [(ok, make_record(ok, detour())), (lost, make_record(lost, empty)),
+             (det, make_record(det, empty)), (pas, make_record(pas, empty))]  # fmt: skip
+    by = {(m.clause, m.name): m for m in evaluate(pairs)}
+    assert by[("obstacle_avoidance", "success_rate")].samples == (1.0, 0.0)
+    assert by[("obstacle_avoidance", "travel_time_mean")].n == 1
+    assert by[("obstacle_detection", "detection_rate")].value == 0.0
+    assert by[("narrow_passage", "success_rate")].value == 0.0
+    assert ("narrow_passage", "narrowest_width_passed") not in by

@@ -19,6 +19,7 @@ from isoplan.spec.metrics.geometry import min_gap
 from isoplan.spec.metrics.trajectory import (
     final_errors,
     ground_truth,
+    observed,
     obstacles,
     path_length,
     reached_goal,
@@ -44,20 +45,21 @@ def clearance(
 ) -> float:
     """Minimum footprint gap (m) to the solids of ``roles`` over the trajectory (NaN: none)."""
     solids = obstacles(trial, roles)
-    if not solids:
+    if not solids or not observed(record):
         return math.nan
     return float(min_gap(ground_truth(record)[:, 1:4], trial.footprint, solids).min())
 
 
 def trial_values(trial: Trial, record: TrialRecord) -> dict[str, float]:
-    """Per-trial clause 7 values."""
-    gt = ground_truth(record)
+    """Per-trial clause 7 values (NaN where the record has no ground truth)."""
     straight = math.hypot(trial.command_poses[-1][0] - trial.start[0],
                           trial.command_poses[-1][1] - trial.start[1])  # fmt: skip
     pos_err, ori_err = final_errors(trial, record)
     return {
         "clearance": clearance(trial, record),
-        "path_length_ratio": path_length(gt) / straight if straight > 0 else math.nan,
+        "path_length_ratio": path_length(ground_truth(record)) / straight
+        if straight > 0 and observed(record)
+        else math.nan,
         "travel_time": travel_time(trial, record),
         "final_position_error": pos_err,
         "final_orientation_error": ori_err,

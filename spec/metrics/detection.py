@@ -29,6 +29,7 @@ from isoplan.spec.metrics.trajectory import (
     along_and_lateral,
     first_contact_time,
     ground_truth,
+    observed,
     obstacles,
 )
 from isoplan.spec.standstill import (
@@ -76,11 +77,13 @@ def reaction_index(
 
 
 def trial_detection(trial: Trial, record: TrialRecord) -> Detection:
-    """Clause 6 observations of one trial."""
+    """Clause 6 observations of one trial (not detected without ground truth)."""
+    contacts = len(record.contacts())
+    if not observed(record):
+        return Detection(False, math.nan, math.nan, math.nan, contacts)
     gt = ground_truth(record)
     ev = trial.evaluation
     solids = obstacles(trial, ("obstacle",))
-    contacts = len(record.contacts())
     t_contact = first_contact_time(record)
     along, lateral = along_and_lateral(trial, gt)
     nan = math.nan

@@ -20,7 +20,12 @@ import numpy as np
 from isoplan.spec.metrics.avoidance import clearance
 from isoplan.spec.metrics.common import Metric, aggregate_metric, keep, metric, rate_metric
 from isoplan.spec.metrics.geometry import box_corners
-from isoplan.spec.metrics.trajectory import along_and_lateral, ground_truth, reached_goal
+from isoplan.spec.metrics.trajectory import (
+    along_and_lateral,
+    ground_truth,
+    observed,
+    reached_goal,
+)
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "narrow_passage"
@@ -44,6 +49,8 @@ def passage_extent(trial: Trial) -> tuple[float, float]:
 
 def traversal_time(trial: Trial, record: TrialRecord) -> float:
     """Seconds from the footprint front at the passage start to its rear past the end."""
+    if not observed(record):
+        return math.nan
     gt = ground_truth(record)
     start, end = passage_extent(trial)
     if not (math.isfinite(start) and math.isfinite(end)):

@@ -31,6 +31,13 @@ def ground_truth(record: TrialRecord) -> np.ndarray:
     return gt
 
 
+def observed(record: TrialRecord) -> bool:
+    """True when the record has at least one ground-truth sample (a failed trial may not)."""
+    return (
+        np.asarray(record.ground_truth).ndim == 2 and np.asarray(record.ground_truth).shape[0] > 0
+    )
+
+
 def first_contact_time(record: TrialRecord) -> float:
     """Time of the first ``contact`` event, inf when there was none."""
     times = [e.t for e in record.contacts()]
@@ -70,6 +77,8 @@ def final_pose(trial: Trial, record: TrialRecord) -> np.ndarray:
     att = np.asarray(record.attained, dtype=float).reshape(-1, 3)
     if att.shape[0] == len(trial.command_poses) and att.shape[0] and np.isfinite(att[-1]).all():
         return att[-1]
+    if not observed(record):
+        return np.full(3, np.nan)
     return ground_truth(record)[-1, 1:4]
 
 
@@ -85,10 +94,13 @@ def final_errors(trial: Trial, record: TrialRecord) -> tuple[float, float]:
 
 def reached_goal(trial: Trial, record: TrialRecord) -> bool:
     """Clauses 7 and 9 success: final position within ``goal_tolerance`` of the last goal,
-    no contact, and arrival (from the first sample) within ``time_limit`` (when > 0)."""
+    no contact, and arrival (from the first sample) within ``time_limit`` (when > 0).
+    A trial without ground truth did not succeed."""
+    if not observed(record):
+        return False
     gt = ground_truth(record)
     position_error, _ = final_errors(trial, record)
-    if position_error > trial.goal_tolerance or record.contacts():
+    if not position_error <= trial.goal_tolerance or record.contacts():
         return False
     arrive = arrival_time(gt, trial.command_poses[-1], trial.goal_tolerance)
     if math.isnan(arrive):
@@ -99,6 +111,8 @@ def reached_goal(trial: Trial, record: TrialRecord) -> bool:
 
 def travel_time(trial: Trial, record: TrialRecord) -> float:
     """Seconds from the start of motion to arrival at the last goal (NaN if never arrived)."""
+    if not observed(record):
+        return math.nan
     gt = ground_truth(record)
     return arrival_time(gt, trial.command_poses[-1], trial.goal_tolerance) - motion_start(gt)
 
