@@ -25,7 +25,7 @@ import hashlib
 import json
 import random
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from isoplan.spec.clauses import CLAUSES
 from isoplan.spec.clauses.base import TestSection, is_project_default, iter_fields
@@ -33,7 +33,9 @@ from isoplan.spec.clauses.context import Configuration, Context
 from isoplan.spec.errors import Issue, PlanError
 from isoplan.spec.geometry import path_length
 from isoplan.spec.plan import Plan
-from isoplan.spec.trial import Trial
+
+if TYPE_CHECKING:
+    from isoplan.spec.trial import Trial
 
 SEED_BITS = 63
 
@@ -215,6 +217,9 @@ class _TrialFactory:
     """Builds the trials of one configuration, sharing everything but id, seed and order."""
 
     def __init__(self, plan: Plan, clause: str, ctx: Context, config: Configuration):
+        from isoplan.spec.trial import Trial
+
+        self.trial_type = Trial
         self.plan_seed = plan.defaults.seed
         self.clause = clause
         self.config = config
@@ -227,7 +232,7 @@ class _TrialFactory:
     def make(self, repetition: int, order: int) -> Trial:
         c = self.config
         tid = trial_id(self.clause, self.params_json, repetition)
-        return Trial(
+        return self.trial_type(
             trial_id=tid,
             clause=self.clause,  # type: ignore[arg-type]
             configuration_key=c.key,

@@ -16,14 +16,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-from isoplan.spec.trial import Feature, Pose2, Solid
+if TYPE_CHECKING:  # trial imports numpy; `isoplan validate` must not pay for it
+    from isoplan.spec.trial import Feature, Pose2, Solid
 
 PathName = Literal["straight", "rectangular", "composite"]
 Direction = Literal["ccw", "cw"]
 
-P0: Pose2 = (0.0, 0.0, 0.0)
+P0: tuple[float, float, float] = (0.0, 0.0, 0.0)
 """The start pose of every test: the origin of F, heading +x."""
 
 LU_STEP = 0.5
@@ -123,6 +124,8 @@ class ObjectShape:
 
     def placed(self, near_face_x: float, y: float, role: str = "obstacle") -> Solid:
         """The object on the path with its near face at ``near_face_x`` and centre at ``y``."""
+        from isoplan.spec.trial import Solid
+
         return Solid(
             id=self.id,
             role=role,  # type: ignore[arg-type]
@@ -186,6 +189,8 @@ def box(
     description: str, theta: float = 0.0, z_min: float = 0.0, reflectivity: float = 0.5,
 ) -> Solid:  # fmt: skip
     """An upright box footprint ``length`` x ``width`` centred at (x, y)."""
+    from isoplan.spec.trial import Solid
+
     return Solid(
         id=sid,
         role=role,  # type: ignore[arg-type]
@@ -287,6 +292,8 @@ def default_mapping_layout(
     long centre line at 3/8 and 5/8 of its length (inside the mapping loop); panels are
     0.5 L_U wide, 0.1 L_U deep, on the middle of the south and north walls.
     """
+    from isoplan.spec.trial import Feature
+
     cx = (area.x_min + area.x_max) / 2.0
     cy = (area.y_min + area.y_max) / 2.0
     length = area.x_max - area.x_min

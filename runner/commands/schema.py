@@ -15,6 +15,8 @@ import click
 SCHEMA_ID = "https://isoplan.dev/schema/plan.schema.json"
 REFERENCE_BEGIN = "<!-- BEGIN GENERATED REFERENCE (isoplan schema --markdown) -->"
 REFERENCE_END = "<!-- END GENERATED REFERENCE -->"
+DOCUMENTED_ELSEWHERE = {"SimulatorSettings": "docs/simulator.md", "LabProfile": "docs/zenoh.md"}
+"""Sections owned by other parts of isoplan: the reference points at their own docs."""
 
 
 def plan_schema() -> dict[str, Any]:
@@ -91,6 +93,7 @@ def markdown_reference() -> str:
     lines: list[str] = []
     queue: list[tuple[str, dict[str, Any]]] = [("Plan", root)]
     seen = {"Plan"}
+    tail: list[str] = []
     while queue:
         name, model = queue.pop(0)
         lines += [f"### {name}", ""]
@@ -114,10 +117,13 @@ def markdown_reference() -> str:
             )
         lines.append("")
         for ref in refs:
-            if ref not in seen and ref in defs:
+            if ref in DOCUMENTED_ELSEWHERE and ref not in seen:
+                seen.add(ref)
+                tail += [f"### {ref}", "", f"See {DOCUMENTED_ELSEWHERE[ref]}.", ""]
+            elif ref not in seen and ref in defs:
                 seen.add(ref)
                 queue.append((ref, defs[ref]))
-    return "\n".join(lines).rstrip() + "\n"
+    return "\n".join(lines + tail).rstrip() + "\n"
 
 
 @click.command(name="schema")

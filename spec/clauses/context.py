@@ -11,11 +11,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from isoplan.spec.geometry import P0, format_pose, path_length
-from isoplan.spec.trial import Feature, Pose2, Solid
 from isoplan.spec.units import MASS, convert
+
+if TYPE_CHECKING:
+    from isoplan.spec.trial import Feature, Pose2, Solid
 
 
 @dataclass(frozen=True)

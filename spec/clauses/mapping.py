@@ -8,7 +8,7 @@ panels). The robot maps it in its normal mapping mode while following a loop
 
 from __future__ import annotations
 
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 from isoplan.spec.clauses.base import (
     CONFIGURATIONS_DESCRIPTION,
@@ -38,8 +38,10 @@ from isoplan.spec.geometry import (
     mapping_enclosure,
     mapping_loop,
 )
-from isoplan.spec.trial import Feature, Solid
 from isoplan.spec.units import Length
+
+if TYPE_CHECKING:
+    from isoplan.spec.trial import Feature, Solid
 
 FeatureKind = Literal["corner_inner", "corner_outer", "pillar", "panel"]
 
@@ -144,6 +146,8 @@ def _lu_pair(a: float, b: float) -> tuple[float, float]:
 
 def layout(section: MappingTest, ctx: Context) -> tuple[tuple[Solid, ...], tuple[Feature, ...]]:
     """The solids (pillars, panels) and surveyed features of the mapping area."""
+    from isoplan.spec.trial import Feature
+
     area = mapping_enclosure(section.area[0], section.area[1], section.route_offset)
     if section.features == "default":
         return default_mapping_layout(area, ctx.lu, section.pillar_size, section.wall_height)
