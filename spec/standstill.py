@@ -35,18 +35,33 @@ def _check_ground_truth(ground_truth: np.ndarray) -> np.ndarray:
     return gt
 
 
+def _window(t: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    lo = np.searchsorted(t, t - window / 2, side="left")
+    hi = np.searchsorted(t, t + window / 2, side="right") - 1
+    return lo, hi, t[hi] - t[lo]
+
+
 def robust_speed(ground_truth: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
     """Planar speed (m/s) per sample: displacement across a centred window / its duration.
 
     Near the ends the window is truncated; a sample with no other sample in its window gets 0.
     """
     gt = _check_ground_truth(ground_truth)
-    t = gt[:, 0]
-    lo = np.searchsorted(t, t - window / 2, side="left")
-    hi = np.searchsorted(t, t + window / 2, side="right") - 1
-    dt = t[hi] - t[lo]
+    lo, hi, dt = _window(gt[:, 0], window)
     disp = np.hypot(gt[hi, 1] - gt[lo, 1], gt[hi, 2] - gt[lo, 2])
     return np.divide(disp, dt, out=np.zeros_like(disp), where=dt > 0)
+
+
+def robust_turn_rate(ground_truth: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
+    """|yaw rate| (deg/s) per sample: wrapped heading change across the centred window / dt."""
+    from isoplan.spec.metrics.common import recast_deg
+
+    gt = _check_ground_truth(ground_truth)
+    if gt.shape[1] < 4:
+        return np.zeros(gt.shape[0])
+    lo, hi, dt = _window(gt[:, 0], window)
+    turn = np.abs(recast_deg(gt[hi, 3] - gt[lo, 3]))
+    return np.divide(turn, dt, out=np.zeros_like(turn), where=dt > 0)
 
 
 def standstill_intervals(
@@ -54,19 +69,26 @@ def standstill_intervals(
     speed_threshold: float,
     min_duration: float,
     *,
+    radius: float = 0.0,
     window: float = SPEED_WINDOW,
 ) -> np.ndarray:
     """Maximal time intervals (K, 2) ``[t_start, t_end]`` of speed below the threshold.
 
-    Only intervals lasting at least ``min_duration`` s are returned, in time order. The
-    replay backend uses this to split a continuous recording into trials.
+    The speed is :func:`robust_speed` plus, with ``radius`` > 0, the speed a point at that
+    distance from the reference point gets from turning (``radius`` × yaw rate), so a robot
+    turning on the spot is not at standstill. Only intervals lasting at least
+    ``min_duration`` s are returned, in time order. The replay backend uses this to split a
+    continuous recording into trials.
     """
     gt = _check_ground_truth(ground_truth)
     if speed_threshold <= 0 or min_duration < 0:
         raise MetricError("standstill needs speed_threshold > 0 and min_duration >= 0")
     if gt.shape[0] == 0:
         return np.empty((0, 2))
-    slow = robust_speed(gt, window) < speed_threshold
+    speed = robust_speed(gt, window)
+    if radius > 0:
+        speed = speed + np.radians(robust_turn_rate(gt, window)) * radius
+    slow = speed < speed_threshold
     edges = np.diff(np.concatenate([[0], slow.astype(np.int8), [0]]))
     first = np.flatnonzero(edges == 1)
     last = np.flatnonzero(edges == -1) - 1
@@ -95,7 +117,9 @@ def capture_radius(trial: Trial) -> float:
 def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
     """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3).
 
-    Standstills are matched to the stopping goals in order: goal i takes the first unused
+    A standstill needs every point of the footprint slow: :func:`standstill_intervals` with
+    ``radius`` = half the footprint's diagonal. Standstills are matched to the stopping goals
+    in order: goal i takes the first unused
     standstill (after the robot has left its start) whose mean position lies within
     :func:`capture_radius` of goal i. For every measured goal the attained pose is the mean
     of the samples in ``[t_s + standstill_time, t_s + standstill_time + averaging_time]``
@@ -111,7 +135,8 @@ def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
     if gt.shape[0] == 0 or goals.shape[0] == 0:
         return out
     speed, hold, average = _parameters(trial)
-    intervals = standstill_intervals(gt, speed, hold)
+    radius_turn = 0.5 * float(np.hypot(*trial.footprint))
+    intervals = standstill_intervals(gt, speed, hold, radius=radius_turn)
     t, xy = gt[:, 0], gt[:, 1:3]
     radius = capture_radius(trial)
     away = np.hypot(*(xy - xy[0]).T) > radius

@@ -84,3 +84,17 @@ def test_bad_ground_truth_is_rejected() -> None:
         standstill_intervals(np.zeros((5, 2)), 0.01, 1.0)
     with pytest.raises(MetricError, match="sorted"):
         robust_speed(np.array([[1.0, 0, 0, 0], [0.0, 0, 0, 0]]))
+
+
+def test_turning_on_the_spot_is_not_a_standstill() -> None:
+    gt = two_goal_run()
+    turning = (gt[:, 0] >= 5.0) & (gt[:, 0] < 6.0)  # first second at (2.01, 0.02): a 90° turn
+    gt[turning, 3] = 90.0 + 90.0 * (gt[turning, 0] - 5.0)
+    gt[(gt[:, 0] >= 6.0) & (gt[:, 0] < 7.0), 3] = 180.0
+    assert standstill_intervals(gt, 0.01, 0.5).shape == (3, 2)  # position alone: at rest
+    iv = standstill_intervals(gt, 0.01, 0.5, radius=0.5)
+    assert iv[1, 0] == pytest.approx(6.12, abs=1e-9)  # once the turn has ended
+    t = trial()
+    got = attained_poses(gt, make_trial(**{**t.__dict__, "evaluation": {
+        "standstill_speed": 0.01, "standstill_time": 0.5, "averaging_time": 0.3}}))  # fmt: skip
+    assert got[0] == pytest.approx([2.01, 0.02, 180.0], abs=1e-12)
