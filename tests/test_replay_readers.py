@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from isoplan.backends import rosio
 from isoplan.backends.logs import BagTopics, read_log
 from isoplan.backends.logs.clean import clean_track
@@ -110,9 +109,8 @@ def test_clean_sorts_drops_duplicates_and_invalid_rows() -> None:
 
 def _write_rosbags(path: Path, storage: str, n: int = 3000, frame: str = "world") -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
     """A bag written by rosbags' own writer: ground truth at 100 Hz, odometry at 10 Hz, a map."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     from isoplan.spec.trial import OccupancyGrid
+    from rosbags.rosbag2 import StoragePlugin, Writer
 
     plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
     ts = rosio.typestore()

@@ -1,8 +1,9 @@
-"""Segmentation by a manifest: a YAML list of ``{trial, file, start, end}`` entries.
+"""Segmentation by a manifest: a YAML list of ``{trial, file, start, end, map}`` entries.
 
 ``file`` is relative to the manifest; ``start``/``end`` are seconds in the file's own time
 base (the TUM/CSV first column, the bag's header stamps) and default to the file's first
-and last ground-truth sample. t = 0 of the trial is ``start``. Example::
+and last ground-truth sample. t = 0 of the trial is ``start``. ``map`` (optional) is a ROS
+map_server YAML for clause 10 trials recorded without a map topic. Example::
 
     - {trial: pose-straight-none-r01, file: tum/trial01.txt}
     - {trial: pose-straight-none-r02, file: session.mcap, start: 1733050012.5, end: 1733050031}
@@ -13,10 +14,12 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from isoplan.backends.logs.model import Recording
+import numpy as np
+from isoplan.backends.logs.map_server import read_map_server
+from isoplan.backends.logs.model import Recording, seconds_to_ns
 from isoplan.backends.replay.segment import Segment, Segmentation
 from isoplan.spec.errors import Issue, PlanError
-from pydantic import BaseModel, ConfigDict, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
 
 
 class ManifestEntry(BaseModel):
@@ -28,6 +31,15 @@ class ManifestEntry(BaseModel):
     file: str
     start: float | None = None
     end: float | None = None
+    map: str | None = None
+    """A ROS map_server YAML (clause 10 trials recorded without an OccupancyGrid topic)."""
+
+    @field_validator("trial", mode="before")
+    @classmethod
+    def _text(cls, value: object) -> object:
+        if not isinstance(value, str):
+            raise ValueError(f"a trial id is text; YAML read {value!r} as a number: quote it")
+        return value
 
     @model_validator(mode="after")
     def _ordered(self) -> ManifestEntry:
@@ -62,8 +74,10 @@ def read_manifest(path: Path) -> list[ManifestEntry]:
         if entry.trial in seen:
             issues.append(Issue(f"trial {entry.trial} is listed twice (entries {seen[entry.trial]} and {i})", file=str(path), field=f"{i}.trial"))  # fmt: skip
         seen[entry.trial] = i
-        if not (path.parent / entry.file).exists():
-            issues.append(Issue(f"file {entry.file} does not exist (relative to the manifest)", file=str(path), field=f"{i}.file"))  # fmt: skip
+        for key in ("file", "map"):
+            name = getattr(entry, key)
+            if name is not None and not (path.parent / name).exists():
+                issues.append(Issue(f"{key} {name} does not exist (relative to the manifest)", file=str(path), field=f"{i}.{key}"))  # fmt: skip
         entries.append(entry)
     if issues:
         raise PlanError(issues)
@@ -83,7 +97,12 @@ def manifest_segments(
     for e in entries:
         rec = load((path.parent / e.file).resolve())
         t = rec.ground_truth.t_ns
-        start = int(t[0]) if e.start is None else round(e.start * 1e9)
-        end = int(t[-1]) if e.end is None else round(e.end * 1e9)
-        found[e.trial] = Segment(e.trial, rec, start, end, "manifest")
+        start = int(t[0]) if e.start is None else _ns(e.start)
+        end = int(t[-1]) if e.end is None else _ns(e.end)
+        grid = read_map_server(path.parent / e.map) if e.map is not None else None
+        found[e.trial] = Segment(e.trial, rec, start, end, "manifest", occupancy_map=grid)
     return found
+
+
+def _ns(seconds: float) -> int:
+    return int(seconds_to_ns(np.asarray([seconds]))[0])

@@ -52,6 +52,8 @@ def _events(seg: Segment) -> tuple[Event, ...]:
 
 
 def _map(trial: Trial, seg: Segment) -> Any:
+    if seg.occupancy_map is not None:
+        return seg.occupancy_map
     inside = [m for m in seg.recording.maps if seg.start_ns <= m.t_ns <= seg.end_ns]
     if inside:
         return max(inside, key=lambda m: m.t_ns).value

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from isoplan.backends.logs.model import Recording
+from isoplan.spec.trial import OccupancyGrid
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,8 @@ class Segment:
     end_ns: int
     mode: str
     marker: dict[str, Any] = field(default_factory=dict)
+    occupancy_map: OccupancyGrid | None = None
+    """A map given beside the log (manifest ``map``); wins over the recording's maps."""
 
     @property
     def duration(self) -> float:
