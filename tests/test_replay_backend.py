@@ -187,6 +187,21 @@ def test_manifest_errors_are_located(tmp_path: Path) -> None:
         _backend(manifest, [_trial("a", 0)])
 
 
+def test_manifest_map_and_quoted_ids(tmp_path: Path) -> None:
+    from isoplan.backends.drake.mapping import write_map_server
+
+    _write_csv(tmp_path / "loop.csv", _drive([(0, 0), (5, 0)], [1.0, 2.0]))
+    data = np.array([[0, 100], [100, -1]], np.int8)
+    write_map_server(OccupancyGrid(data, 0.05, (0.0, 0.0, 0.0)), str(tmp_path / "maps" / "m1"))
+    (tmp_path / "m.yaml").write_text("- {trial: '0042', file: loop.csv, map: maps/m1.yaml}\n")
+    trial = _trial("0042", 0, clause="mapping", config="area=default")
+    rec = _backend(tmp_path / "m.yaml", [trial]).execute(trial, deadline=1.0)
+    np.testing.assert_array_equal(rec.occupancy_map.data, data)
+    (tmp_path / "m.yaml").write_text("- {trial: 0042, file: loop.csv}\n")
+    with pytest.raises(PlanError, match="0.trial: Value error, a trial id is text; YAML read 34 as a number: quote it"):  # fmt: skip  (YAML 1.1 octal)
+        _backend(tmp_path / "m.yaml", [trial])
+
+
 def test_ground_truth_gap_is_an_infrastructure_error(tmp_path: Path) -> None:
     gt = _drive([(0, 0), (5, 0)], [2.0, 3.0])
     gt = gt[(gt[:, 0] < 5.0) | (gt[:, 0] > 5.8)]  # 0.8 s without measurement

@@ -221,3 +221,55 @@ def test_zero_header_stamps_fall_back_to_log_time(tmp_path: Path) -> None:
     rec = read_log(tmp_path / "bag", TOPICS)
     np.testing.assert_array_equal(rec.ground_truth.t_ns, 1000 + np.arange(5))
     assert any("header stamps are all zero" in n for n in rec.notes)
+
+
+# --- map_server maps ------------------------------------------------------------------
+
+
+def test_map_server_trinary_pgm_with_comment_and_flip(tmp_path: Path) -> None:
+    from isoplan.backends.logs.map_server import read_map_server
+
+    # 3 x 2 image, row 0 = top: black = occupied, white = free, 205 = unknown.
+    (tmp_path / "m.pgm").write_bytes(
+        b"P5\n# made by hand\n3 2\n255\n" + bytes([0, 254, 205, 254, 254, 0])
+    )
+    (tmp_path / "m.yaml").write_text("image: m.pgm\nresolution: 0.05\norigin: [-1.0, 2.0, 1.5707963267948966]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n")  # fmt: skip
+    grid = read_map_server(tmp_path / "m.yaml")
+    np.testing.assert_array_equal(grid.data, [[0, 0, 100], [100, 0, -1]])  # bottom row first
+    assert grid.resolution == 0.05
+    assert grid.origin == pytest.approx((-1.0, 2.0, 90.0))
+
+
+def test_map_server_negate_scale_and_ascii_pgm(tmp_path: Path) -> None:
+    from isoplan.backends.logs.map_server import read_map_server
+
+    (tmp_path / "a.pgm").write_text("P2\n2 1\n255\n255 128\n")
+    (tmp_path / "a.yaml").write_text("image: a.pgm\nresolution: 0.1\norigin: [0, 0, 0]\nnegate: 1\nmode: scale\n")  # fmt: skip
+    grid = read_map_server(tmp_path / "a.yaml")
+    # negate: p = v / 255 -> 1.0 occupied; 128/255 = 0.502 scaled between the thresholds.
+    assert grid.data[0, 0] == 100
+    assert grid.data[0, 1] == round(1 + 98 * (128 / 255 - 0.196) / (0.65 - 0.196))
+
+
+def test_map_server_errors(tmp_path: Path) -> None:
+    from isoplan.backends.logs.map_server import read_map_server
+
+    (tmp_path / "bad.yaml").write_text("image: x.pgm\n")
+    with pytest.raises(BackendProtocolError, match="not a map_server YAML"):
+        read_map_server(tmp_path / "bad.yaml")
+    (tmp_path / "x.pgm").write_bytes(b"P6\n1 1\n255\n\x00\x00\x00")
+    (tmp_path / "c.yaml").write_text("image: x.pgm\nresolution: 0.1\norigin: [0, 0, 0]\n")
+    with pytest.raises(BackendProtocolError, match="not a PGM image"):
+        read_map_server(tmp_path / "c.yaml")
+
+
+def test_map_server_reads_what_the_drake_backend_exports(tmp_path: Path) -> None:
+    from isoplan.backends.drake.mapping import write_map_server
+    from isoplan.backends.logs.map_server import read_map_server
+    from isoplan.spec.trial import OccupancyGrid
+
+    data = np.array([[0, 100, -1, 0], [100, 100, 0, -1]], np.int8)
+    yaml_path, _ = write_map_server(OccupancyGrid(data, 0.05, (1.0, -2.0, 0.0)), str(tmp_path / "map"))  # fmt: skip
+    grid = read_map_server(Path(yaml_path))
+    np.testing.assert_array_equal(grid.data, data)
+    assert grid.origin == pytest.approx((1.0, -2.0, 0.0))

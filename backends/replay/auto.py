@@ -3,7 +3,8 @@
 The recording is cut in schedule order (docs/replay.md, "Automatic segmentation"):
 
 1. Standstills are found with :func:`isoplan.spec.standstill.standstill_intervals` and each
-   trial's own clause-5 parameters (``standstill_speed``, ``standstill_time``).
+   trial's own clause-5 parameters (``standstill_speed``, ``standstill_time``; turning on
+   the spot counts as motion, as for the attained poses).
 2. Trial k starts at the first standstill, not before trial k-1's last one, whose mean
    position lies within the lab profile's ``start_tolerance`` of the trial's P0 and that is
    followed by motion. t = 0 is :data:`LEAD` s before the robot leaves (or when it came to
@@ -59,8 +60,13 @@ def _parameters(trial: Trial) -> tuple[float, float, float]:
     )
 
 
-def _rests(gt: np.ndarray, speed: float, hold: float) -> _Rests:
-    iv = standstill_intervals(gt, speed, hold)
+def _turn_radius(trial: Trial) -> float:
+    """Half the footprint diagonal: a turn on the spot is motion (as in ``attained_poses``)."""
+    return 0.5 * float(np.hypot(*trial.footprint))
+
+
+def _rests(gt: np.ndarray, speed: float, hold: float, radius: float) -> _Rests:
+    iv = standstill_intervals(gt, speed, hold, radius=radius)
     t, xy = gt[:, 0], gt[:, 1:3]
     lo = np.searchsorted(t, iv[:, 0], side="left")
     hi = np.searchsorted(t, iv[:, 1], side="right")
@@ -76,13 +82,14 @@ def auto_segments(rec: Recording, trials: Sequence[Trial], start_tolerance: floa
     """Segments of ``trials`` (schedule order) in ``rec`` and a printable table of the split."""
     t0 = int(rec.ground_truth.t_ns[0])
     gt = np.column_stack([(rec.ground_truth.t_ns - t0) / 1e9, rec.ground_truth.poses])
-    cache: dict[tuple[float, float], _Rests] = {}
+    cache: dict[tuple[float, float, float], _Rests] = {}
 
     def rests(trial: Trial) -> _Rests:
         speed, hold, _ = _parameters(trial)
-        if (speed, hold) not in cache:
-            cache[(speed, hold)] = _rests(gt, speed, hold)
-        return cache[(speed, hold)]
+        key = (speed, hold, _turn_radius(trial))
+        if key not in cache:
+            cache[key] = _rests(gt, *key)
+        return cache[key]
 
     starts: list[float] = []  # time at which each trial's start standstill ends (departure)
     start_rest: list[tuple[float, float]] = []
