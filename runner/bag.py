@@ -33,6 +33,58 @@ TRIAL_GAP_NS = 1_000_000_000
 """Gap left between consecutive trials on the bag's clock."""
 
 
+_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
+
+
+def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string (uint32 length with NUL, bytes, NUL) at body ``offset`` (4-aligned)."""
+    raw = text.encode() + b"\x00"
+    return len(raw).to_bytes(4, "little") + raw, offset + 4 + len(raw)
+
+
+def _pad(offset: int, align: int) -> bytes:
+    return b"\x00" * (-offset % align)
+
+
+def _fixed_messages(stamps: np.ndarray, middle: bytes, values: np.ndarray) -> list[bytes]:
+    """CDR messages of layout ``stamp.sec, stamp.nanosec, middle, float64 values``."""
+    n, k = values.shape
+    dtype = np.dtype([("sec", "<i4"), ("nsec", "<u4"), ("mid", f"V{len(middle)}"), ("val", "<f8", (k,))])  # fmt: skip
+    arr = np.zeros(n, dtype=dtype)
+    arr["sec"] = stamps // 1_000_000_000
+    arr["nsec"] = stamps % 1_000_000_000
+    arr["mid"] = np.frombuffer(middle, dtype=f"V{len(middle)}")[0]
+    arr["val"] = values
+    buf, size = arr.tobytes(), dtype.itemsize
+    return [_ENCAPSULATION + buf[i : i + size] for i in range(0, n * size, size)]
+
+
+def _pose_values(rows: np.ndarray) -> np.ndarray:
+    half = np.radians(rows[:, 3]) / 2.0
+    zeros = np.zeros(len(rows))
+    return np.column_stack([rows[:, 1], rows[:, 2], zeros, zeros, zeros, np.sin(half), np.cos(half)])  # fmt: skip
+
+
+def pose_stamped_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = FRAME) -> list[bytes]:
+    """``geometry_msgs/msg/PoseStamped`` CDR of rows ``t, x, y, theta_deg`` (vectorised;
+    byte-identical to ``rosio.serialize(rosio.pose_stamped(...))``)."""
+    frame, end = _cdr_string(frame_id, 8)
+    middle = frame + _pad(end, 8)
+    return _fixed_messages(stamps, middle, _pose_values(rows))
+
+
+def odometry_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = "odom", child: str = "base_link") -> list[bytes]:  # fmt: skip
+    """``nav_msgs/msg/Odometry`` CDR (zero twist and covariances), like ``rosio.odometry``."""
+    frame, end = _cdr_string(frame_id, 8)
+    middle = frame + _pad(end, 4)
+    end += len(_pad(end, 4))
+    child_b, end = _cdr_string(child, end)
+    middle += child_b + _pad(end, 8)
+    pose = _pose_values(rows)
+    values = np.hstack([pose, np.zeros((len(rows), 36 + 6 + 36))])
+    return _fixed_messages(stamps, middle, values)
+
+
 def bag_dir(store_path: str | Path) -> Path:
     """``<store stem>-runs`` beside the store."""
     p = Path(store_path)
@@ -162,13 +214,17 @@ class RunBag:
         self._string("/isoplan/trial", base + int(round(duration * 1e9)), json.dumps({"event": "end", **marker}))  # fmt: skip
 
     def _record(self, rec: TrialRecord, base: int) -> None:
-        for row in np.asarray(rec.ground_truth):
-            stamp = base + int(round(float(row[0]) * 1e9))
-            self._put("/isoplan/ground_truth", stamp, rosio.pose_stamped(stamp, row[1], row[2], row[3], FRAME))  # fmt: skip
-        if rec.odometry is not None:
-            for row in np.asarray(rec.odometry):
-                stamp = base + int(round(float(row[0]) * 1e9))
-                self._put("/isoplan/odom", stamp, rosio.odometry(stamp, row[1], row[2], row[3]))
+        for topic, rows, encode in (
+            ("/isoplan/ground_truth", rec.ground_truth, pose_stamped_cdr),
+            ("/isoplan/odom", rec.odometry, odometry_cdr),
+        ):
+            if rows is None or not len(rows):
+                continue
+            rows = np.asarray(rows, dtype=np.float64)
+            stamps = base + np.round(rows[:, 0] * 1e9).astype(np.int64)
+            channel = self._channels[topic]
+            for stamp, data in zip(stamps.tolist(), encode(stamps, rows), strict=True):
+                self._writer.add_message(channel, log_time=stamp, data=data, publish_time=stamp)  # fmt: skip
         for e in rec.events:
             stamp = base + int(round(e.t * 1e9))
             self._string("/isoplan/events", stamp, json.dumps({"t": e.t, "kind": e.kind, "detail": e.detail}))  # fmt: skip

@@ -108,3 +108,16 @@ def test_a_cut_bag_is_readable_up_to_its_last_flushed_trial(tmp_path: Path) -> N
     assert end is not None and end > bag.run_start_ns
     nxt = RunBag(segment_path(tmp_path / "isoplan.db", "RUN"), now())
     assert nxt.path.name == "RUN.1.mcap" and nxt.run_start_ns + nxt._next_offset_ns > end
+
+
+def test_vectorised_cdr_matches_rosbags_byte_for_byte() -> None:
+    from isoplan.backends import rosio
+    from isoplan.runner.bag import odometry_cdr, pose_stamped_cdr
+
+    rows = np.array([[0.0, 1.25, -2.5, 37.0], [1.5, -0.1, 0.2, -179.0]])
+    stamps = np.array([1_797_000_000_123_456_789, 5], dtype=np.int64)
+    fast = pose_stamped_cdr(stamps, rows)
+    odo = odometry_cdr(stamps, rows)
+    for i, (s, r) in enumerate(zip(stamps.tolist(), rows, strict=True)):
+        assert fast[i] == rosio.serialize(rosio.pose_stamped(s, r[1], r[2], r[3], "facility"))
+        assert odo[i] == rosio.serialize(rosio.odometry(s, r[1], r[2], r[3]))

@@ -246,8 +246,10 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
         with controller:
             summary = run_schedule(store, run.id, factory, settings, confirm=confirm, check=check,
                                    observer=progress, controller=controller, bag=bag)  # fmt: skip
-    except IsoplanError:
+    except Exception as exc:  # IsoplanError (one line) or a bug (traceback): resumable
         store.finish_run(run.id, "error")
+        if not isinstance(exc, IsoplanError):
+            click.echo(f"internal error: {type(exc).__name__}: {exc}", err=True)
         click.echo(f"resume with: {_resume_hint(plan_path, run.id, store_path, backend)}")
         click.echo(f"run: {run.id}")
         raise
