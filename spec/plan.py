@@ -38,7 +38,7 @@ from isoplan.spec.errors import Issue, PlanError
 from isoplan.spec.geometry import computed_length_unit
 from isoplan.spec.lab_profile import LabProfile
 from isoplan.spec.simulator import SimulatorSettings
-from isoplan.spec.source import Document, dotted, load_document, load_document_text
+from isoplan.spec.source import Document, dotted, load_document, load_document_text, undotted
 from isoplan.spec.units import (
     LENGTH,
     Angle,
@@ -51,8 +51,8 @@ from isoplan.spec.units import (
     Temperature,
     Text,
     UnitError,
+    check_amount,
     convert,
-    parse_any,
 )
 from pydantic import (
     BaseModel,
@@ -293,7 +293,7 @@ class Tests(Model):
 def _check_thresholds(value: dict[str, str]) -> dict[str, str]:
     for metric, text in value.items():
         try:
-            parse_any(text)
+            check_amount(text)
         except UnitError as exc:
             raise ValueError(f"threshold of {metric}: {exc}") from None
     return value
@@ -510,7 +510,7 @@ def _issues(doc: Document, exc: ValidationError) -> list[Issue]:
         msg = str(err["msg"]).removeprefix("Value error, ")
         if msg.startswith("@"):
             rel, _, msg = msg[1:].partition(": ")
-            path = (*path, *rel.split("."))
+            path = (*path, *undotted(rel))
         grouped.setdefault(path, []).append({**err, "msg": msg})
     paths = list(grouped)
     issues: list[Issue] = []

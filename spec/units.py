@@ -232,6 +232,24 @@ def quantity_parser(dim: Dimension) -> Callable[[Any], float]:
     return lambda value: convert(value, dim)
 
 
+_LIMIT = re.compile(r"^\s*(<=|>=|<|>|≤|≥)\s*(.+?)\s*$")
+
+
+def check_amount(text: str) -> None:
+    """Accept a bare number or a quantity of any known dimension; raise ``UnitError``."""
+    q = parse_quantity(text)
+    if q.unit:
+        parse_any(text)
+
+
+def check_limit(text: str) -> None:
+    """Accept an acceptance criterion such as ``'< 20 mm'`` or ``'>= 0.9'``."""
+    match = _LIMIT.match(text)
+    if not match:
+        raise UnitError(f"'{text}' is not a limit: write a comparison and a value, e.g. '< 20 mm'")
+    check_amount(match.group(2))
+
+
 def parse_any(text: str) -> tuple[float, Dimension]:
     """Parse a quantity of any known dimension: ``'2 mm'`` -> ``(0.002, LENGTH)``."""
     q = parse_quantity(text)

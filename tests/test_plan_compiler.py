@@ -345,3 +345,12 @@ def test_speed_override_and_schedule_json() -> None:
     t = doc["trials"][0]
     assert t["command_poses"][0] == [6.0, 0.0, 0.0]
     assert {"trial_id", "clause", "configuration", "repetition", "seed"} <= set(t)
+
+
+def test_ids_do_not_depend_on_firmware_but_plan_hash_does() -> None:
+    data = full_data()
+    a = compile_plan(only(copy.deepcopy(data), "pose", trials=10))
+    data["robot"]["firmware"] = "2.5.0"
+    b = compile_plan(only(data, "pose", trials=10))
+    assert [t.trial_id for t in a.trials] == [t.trial_id for t in b.trials]
+    assert a.plan_hash != b.plan_hash

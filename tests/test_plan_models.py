@@ -171,3 +171,47 @@ def test_needs_a_test_and_a_known_standard() -> None:
     data["standard"] = "ISO 18646-2:2019"
     with pytest.raises(Exception, match="ISO 18646-2:2024"):
         Plan.model_validate(data)
+
+
+def test_acceptance_limits_and_diff_thresholds_are_checked() -> None:
+    data = full_data()
+    data["tests"]["pose"]["accept"] = {"position_accuracy": "<= 20 mm", "rate": ">= 0.9"}
+    data["diff"] = {"thresholds": {"position_accuracy": "2 mm", "rate": "0.05"}}
+    Plan.model_validate(data)
+    data["tests"]["pose"]["accept"] = {"position_accuracy": "20 mm"}
+    with pytest.raises(Exception, match="position_accuracy: '20 mm' is not a limit"):
+        Plan.model_validate(data)
+    data["tests"]["pose"]["accept"] = {"position_accuracy": "< 20 parsecs"}
+    with pytest.raises(Exception, match="unknown unit 'parsecs'"):
+        Plan.model_validate(data)
+    data = full_data()
+    data["diff"] = {"thresholds": {"x": "2 furlongs"}}
+    with pytest.raises(Exception, match="threshold of x"):
+        Plan.model_validate(data)
+
+
+def test_combinations_must_name_declared_objects_and_axes() -> None:
+    text = (
+        (PLANS / "full.yaml")
+        .read_text()
+        .replace(
+            "    lateral: [centre, left_edge, right_edge]\n",
+            "    lateral: [centre, left_edge, right_edge]\n    exclude: [{object: O9}]\n",
+        )
+    )
+    with pytest.raises(PlanError) as err:
+        load_plan_text(text, "full.yaml", str(PLANS))
+    (issue,) = err.value.issues
+    assert issue.field == "tests.obstacle_detection.exclude[0].object"
+    assert "'O9' is not among objects (O1, O2, O3, O4, O5)" in issue.message
+    data = full_data()
+    data["tests"]["obstacle_avoidance"]["layouts"] = ["single", "single"]
+    with pytest.raises(Exception, match="duplicate name single"):
+        Plan.model_validate(data)
+    data = full_data()
+    data["tests"]["narrow_passage"] = {"widths": ["0.8 m"], "exclude": [{"clearance": "0.1 m"}]}
+    with pytest.raises(Exception, match="this test sweeps widths; use width"):
+        Plan.model_validate(data)
+    data["tests"]["narrow_passage"] = {"widths": ["0.8 m"], "clearances": ["0.1 m"]}
+    with pytest.raises(Exception, match="either clearances or widths"):
+        Plan.model_validate(data)

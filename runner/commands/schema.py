@@ -28,11 +28,29 @@ def plan_schema() -> dict[str, Any]:
     from isoplan.spec.plan import Plan
 
     schema = Plan.model_json_schema()
+    _drop_pydantic_bounds(schema)
     required = schema.pop("required", [])
     schema["if"] = {"anyOf": [{"required": ["extends"]}, {"required": ["include"]}]}
     schema["then"] = {}
     schema["else"] = {"required": required}
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID, **schema}
+
+
+def _drop_pydantic_bounds(node: Any) -> None:
+    """Remove the ``ge``/``le``/``gt``/``lt`` keys pydantic copies into quantity schemas.
+
+    They are not JSON Schema keywords (the bound applies to the converted SI value, which a
+    string pattern cannot express); the loader enforces them.
+    """
+    if isinstance(node, dict):
+        if "x-unit" in node:
+            for key in ("ge", "le", "gt", "lt"):
+                node.pop(key, None)
+        for value in node.values():
+            _drop_pydantic_bounds(value)
+    elif isinstance(node, list):
+        for value in node:
+            _drop_pydantic_bounds(value)
 
 
 def schema_text() -> str:

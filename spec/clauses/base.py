@@ -27,6 +27,7 @@ from isoplan.spec.units import (
     Speed,
     Text,
     UnitError,
+    check_limit,
     convert,
     current_length_unit,
     format_length,
@@ -39,6 +40,7 @@ from pydantic import (
     Field,
     ModelWrapValidatorHandler,
     ValidationInfo,
+    field_validator,
     model_validator,
 )
 
@@ -226,6 +228,17 @@ class TestSection(Model):
         default_factory=dict,
         description="Acceptance criteria: metric name -> expression such as '< 20 mm' (JUnit).",
     )
+
+    @field_validator("accept")
+    @classmethod
+    def _limits(cls, value: dict[str, str]) -> dict[str, str]:
+        for metric, text in value.items():
+            try:
+                check_limit(text)
+            except UnitError as exc:
+                raise ValueError(f"{metric}: {exc}") from None
+        return value
+
     # ``exclude`` and ``configurations`` are declared by each clause with its Combination
     # type (see ``combination_fields``), so their values are parsed and located like others.
 
@@ -291,6 +304,23 @@ class TestSection(Model):
     def normalise(self, combo: dict[str, Any]) -> dict[str, Any]:
         """Hook: drop axes that do not apply to a combination (e.g. direction of straight)."""
         return combo
+
+
+def check_names(section: TestSection, key: str, names: list[str], field: str) -> None:
+    """Names of an axis (object ids, layout names) are unique and combinations use them.
+
+    Raises ``ValueError`` with an ``@relative.path:`` prefix that the loader locates.
+    """
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ValueError(f"@{field}: duplicate name {', '.join(dupes)}")
+    for kind in ("configurations", "exclude"):
+        for i, entry in enumerate(getattr(section, kind, None) or []):
+            value = getattr(entry, key, None)
+            if value is not None and value not in names:
+                raise ValueError(
+                    f"@{kind}[{i}].{key}: {value!r} is not among {field} ({', '.join(names)})"
+                )
 
 
 EXCLUDE_DESCRIPTION = (

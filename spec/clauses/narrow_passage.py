@@ -132,7 +132,16 @@ class NarrowPassageTest(TestSection):
     @model_validator(mode="after")
     def _axes(self) -> NarrowPassageTest:
         if self.widths is not None and "clearances" in self.model_fields_set:
-            raise ValueError("give either clearances or widths, not both")
+            raise ValueError("@widths: give either clearances or widths, not both")
+        unused = "clearance" if self.widths is not None else "width"
+        for kind in ("configurations", "exclude"):
+            for i, entry in enumerate(getattr(self, kind) or []):
+                if getattr(entry, unused) is not None:
+                    axis_field = "widths" if unused == "clearance" else "clearances"
+                    raise ValueError(
+                        f"@{kind}[{i}].{unused}: this test sweeps {axis_field}; use "
+                        f"{'width' if unused == 'clearance' else 'clearance'}"
+                    )
         return self
 
     @property

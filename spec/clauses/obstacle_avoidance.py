@@ -18,6 +18,7 @@ from isoplan.spec.clauses.base import (
     Model,
     TestSection,
     axis,
+    check_names,
     spec_field,
 )
 from isoplan.spec.clauses.context import (
@@ -106,10 +107,8 @@ class ObstacleAvoidanceTest(TestSection):
 
     @model_validator(mode="after")
     def _unique_ids(self) -> ObstacleAvoidanceTest:
-        ids = [lay if isinstance(lay, str) else lay.id for lay in self.layouts]
-        dupes = sorted({i for i in ids if ids.count(i) > 1})
-        if dupes:
-            raise ValueError(f"layouts: duplicate name {', '.join(dupes)}")
+        names = [lay if isinstance(lay, str) else lay.id for lay in self.layouts]
+        check_names(self, "layout", names, "layouts")
         return self
 
     def axis_values(self, loads: tuple[str, ...]) -> dict[str, list[Any]]:

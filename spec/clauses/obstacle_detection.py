@@ -18,6 +18,7 @@ from isoplan.spec.clauses.base import (
     Model,
     TestSection,
     axis,
+    check_names,
     label,
     spec_field,
 )
@@ -175,10 +176,9 @@ class ObstacleDetectionTest(TestSection):
 
     @model_validator(mode="after")
     def _unique_ids(self) -> ObstacleDetectionTest:
-        ids = [o if isinstance(o, str) else o.id for o in self.objects]
-        dupes = sorted({i for i in ids if ids.count(i) > 1})
-        if dupes:
-            raise ValueError(f"objects: duplicate id {', '.join(dupes)}")
+        check_names(
+            self, "object", [o if isinstance(o, str) else o.id for o in self.objects], "objects"
+        )
         return self
 
     def axis_values(self, loads: tuple[str, ...]) -> dict[str, list[Any]]:

@@ -27,7 +27,13 @@ from isoplan.spec.clauses.context import (
     speed_step,
     time_limit,
 )
-from isoplan.spec.clauses.paths import PATH_AXES, PathAxes, PathCombination, drop_straight_direction
+from isoplan.spec.clauses.paths import (
+    PATH_AXES,
+    PathAxes,
+    PathCombination,
+    drop_straight_direction,
+    program_step,
+)
 from isoplan.spec.geometry import test_path
 from isoplan.spec.units import Frequency
 
@@ -115,8 +121,9 @@ def configure(section: PathDeviationTest, ctx: Context, combo: dict[str, Any]) -
         },
         setup_steps=(
             place_robot_step(ctx, load, kg),
-            f"Program the {path} path{f' ({direction})' if direction else ''} as one "
-            "continuous path (no stops before the end)",
+            program_step(
+                path, direction, poses, " as one continuous path (no stops before the end)"
+            ),
             speed_step(ctx),
         ),
     )

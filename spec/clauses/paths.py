@@ -49,6 +49,23 @@ class PathCombination(Combination):
 PATH_AXES = (("path", "paths"), ("direction", "directions"), ("load", "loads"))
 
 
+POSE_NAMES: dict[str, tuple[str, ...]] = {
+    "straight": ("P1",),
+    "rectangular": ("P1", "P2", "P3", "P0"),
+    "composite": ("P1", "P2"),
+}
+"""Names of the command poses of each test path of 4.5, in order."""
+
+
+def program_step(path: str, direction: str | None, poses: tuple[Any, ...], how: str) -> str:
+    """Operator step: program the path's command poses (named as in 4.5)."""
+    from isoplan.spec.geometry import format_pose
+
+    named = ", ".join(f"{n} {format_pose(p)}" for n, p in zip(POSE_NAMES[path], poses, strict=True))
+    turn = f" ({direction})" if direction else ""
+    return f"Program the {path} path{turn}{how}: {named}"
+
+
 def drop_straight_direction(combo: dict[str, Any]) -> dict[str, Any]:
     """The straight path has no direction: its configurations ignore the direction axis."""
     if combo.get("path") == "straight":

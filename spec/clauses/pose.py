@@ -32,6 +32,7 @@ from isoplan.spec.clauses.paths import (
     PathAxes,
     PathCombination,
     drop_straight_direction,
+    program_step,
 )
 from isoplan.spec.geometry import test_path
 from isoplan.spec.units import Duration, Speed
@@ -126,8 +127,12 @@ def configure(section: PoseTest, ctx: Context, combo: dict[str, Any]) -> Configu
         },
         setup_steps=(
             place_robot_step(ctx, load, kg),
-            f"Program the {path} path{f' ({direction})' if direction else ''}: "
-            + ", ".join(f"P{i + 1}" for i in range(n)),
+            program_step(
+                path,
+                direction,
+                poses,
+                ", stopping at every pose" if section.measure_intermediate else "",
+            ),
             speed_step(ctx),
         ),
     )
