@@ -24,9 +24,9 @@ def run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
 
 @pytest.mark.parametrize("plan", sorted(PLANS.glob("*.yaml")), ids=lambda p: p.name)
 def test_shipped_plans_validate(plan: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "validate", str(plan))
-    assert code == 0, out
-    assert "0 errors, 0 warnings" in out
+    code, out, err = run(capsys, "validate", str(plan))
+    assert code == 0, err
+    assert out == "" and "0 errors, 0 warnings" in err
 
 
 @pytest.mark.parametrize("plan", INVALID, ids=lambda p: p.stem)
@@ -67,17 +67,17 @@ def test_validate_exit_1_on_shall_and_0_on_should(
     text = (PLANS / "full.yaml").read_text()
     bad = tmp_path / "bad.yaml"
     bad.write_text(text.replace("friction_coefficient: 0.75", "friction_coefficient: 0.5"))
-    code, out, _ = run(capsys, "validate", str(bad))
+    code, _, err = run(capsys, "validate", str(bad))
     assert code == 1
-    line = next(x for x in out.splitlines() if "4.3-friction" in x)
+    line = next(x for x in err.splitlines() if "4.3-friction" in x)
     assert re.match(
         r".*bad\.yaml:\d+:\d+: facility\.surface\.friction_coefficient: error \[4\.3-friction, clause 4\.3\]",
         line,
     )
     warm = tmp_path / "warm.yaml"
     warm.write_text(text.replace("temperature: 22 degC", "temperature: 33 degC"))
-    code, out, _ = run(capsys, "validate", str(warm))
-    assert code == 0 and "warning [4.2-temperature" in out and "1 warnings" in out
+    code, _, err = run(capsys, "validate", str(warm))
+    assert code == 0 and "warning [4.2-temperature" in err and "1 warnings" in err
 
 
 def test_validate_missing_file(capsys: pytest.CaptureFixture[str]) -> None:
@@ -111,3 +111,51 @@ def test_compile_invalid_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
 def test_help(name: str, capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, name, "--help")
     assert code == 0 and "Usage: isoplan " + name in out
+
+
+GARBAGE = [
+    "",
+    "foo",
+    ": :",
+    "- x",
+    "[",
+    "{a: 1",
+    '"open',
+    "\t",
+    "620",
+    "*nope",
+    "!!python/object:os.system",
+    "~",
+    "-1 mm",
+    "nan m",
+]
+
+
+def test_mutated_full_plan_never_tracebacks(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Malformed variants of plans/full.yaml: exit 0/1/2, and every exit-2 line is located."""
+    import random
+
+    src = (PLANS / "full.yaml").read_text().splitlines()
+    rng = random.Random(18646)
+    codes: set[int] = set()
+    for n in range(80):
+        lines = list(src)
+        k = rng.randrange(len(lines))
+        op = n % 3
+        if op == 0:
+            del lines[k]
+        elif op == 1:
+            head = lines[k].split(":", 1)[0]
+            lines[k] = f"{head}: {rng.choice(GARBAGE)}" if ":" in lines[k] else rng.choice(GARBAGE)
+        else:
+            lines.insert(k, " " + rng.choice(GARBAGE))
+        plan = tmp_path / f"m{n}.yaml"
+        plan.write_text("\n".join(lines) + "\n")
+        code, _, err = run(capsys, "validate", str(plan))
+        codes.add(code)
+        assert code in (0, 1, 2)
+        if code == 2:
+            assert all(re.match(r"error: [^:]+:\d+:\d+: ", x) for x in err.splitlines()), err
+    assert 2 in codes

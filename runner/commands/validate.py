@@ -1,6 +1,7 @@
 """``isoplan validate PLAN``: schema, units and the clause-4 test conditions, no execution.
 
-Exit codes: 0 clean or warnings/deviations only, 1 error-level findings, 2 the plan is
+Findings and the summary are diagnostics and go to stderr (stdout stays empty). Exit
+codes: 0 clean or warnings/deviations only, 1 error-level findings, 2 the plan is
 unreadable or invalid (every issue printed as ``file:line:column: field: message``).
 """
 
@@ -28,7 +29,7 @@ def command(plan: str, quiet: bool) -> int:
         loc = doc.locate(undotted(f.field)) if f.field else None
         where = f"{loc.file}:{loc.line}:{loc.column}: " if loc else f"{plan}: "
         field = f"{f.field}: " if f.field else ""
-        click.echo(f"{where}{field}{f.level} [{f.rule}, clause {f.clause}]: {f.message}")
+        click.echo(f"{where}{field}{f.level} [{f.rule}, clause {f.clause}]: {f.message}", err=True)
     errors = sum(f.level == "error" for f in findings)
     if not quiet:
         warnings = sum(f.level == "warning" for f in findings)
@@ -38,6 +39,7 @@ def command(plan: str, quiet: bool) -> int:
         verdict = "invalid conditions" if errors else "valid"
         click.echo(
             f"{plan}: {verdict}; L_U {lu_text}; {len(parsed.sections())} tests; "
-            f"{errors} errors, {warnings} warnings, {deviations} declared deviations"
+            f"{errors} errors, {warnings} warnings, {deviations} declared deviations",
+            err=True,
         )
     return 1 if errors else 0
