@@ -5,9 +5,11 @@ ISO 18646-2 clause 5 [default]: the robot is at standstill once its speed has st
 measurement over the next ``averaging_time``. Every backend (live or replay) calls
 :func:`attained_poses`, so a replay gives the same attained poses as the live run.
 
-The speed is estimated robustly against measurement noise as the displacement over a
-centred window of :data:`SPEED_WINDOW` s (not raw sample differences, which at 1 kHz turn
-0.1 mm of noise into 0.1 m/s).
+The speed is estimated robustly against measurement noise from the means of the two halves
+of a centred window of :data:`SPEED_WINDOW` s (:func:`window_rates`), not from raw sample
+differences, which at 1 kHz turn 0.1 mm of noise into 0.1 m/s: at rest with 1 mm of
+motion-capture noise at 100 Hz it reads about 1.4 mm/s, far below the 10 mm/s threshold of
+a 1 m/s robot.
 """
 
 from __future__ import annotations
@@ -16,8 +18,10 @@ import numpy as np
 from isoplan.spec.errors import MetricError
 from isoplan.spec.trial import Trial
 
-SPEED_WINDOW = 0.25
-"""s, width of the centred window of :func:`robust_speed`."""
+SPEED_WINDOW = 0.5
+"""s, width of the centred window of :func:`window_rates`."""
+MIN_WINDOW_SAMPLES = 10
+"""The speed window holds at least this many (median-spaced) samples."""
 DEFAULT_STANDSTILL_TIME = 1.0
 DEFAULT_AVERAGING_TIME = 0.5
 DEFAULT_STANDSTILL_RATIO = 0.01
@@ -35,33 +39,47 @@ def _check_ground_truth(ground_truth: np.ndarray) -> np.ndarray:
     return gt
 
 
-def _window(t: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    lo = np.searchsorted(t, t - window / 2, side="left")
-    hi = np.searchsorted(t, t + window / 2, side="right") - 1
-    return lo, hi, t[hi] - t[lo]
+def window_rates(t: np.ndarray, values: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
+    """Per-sample rate of change (units/s) of ``values`` (N, k) sampled at sorted times ``t``.
+
+    Difference of the means over the two halves of a centred window, ``[t_i - w/2, t_i]``
+    and ``[t_i, t_i + w/2]`` (both hold sample i), divided by the difference of their mean
+    times: exact for motion at constant speed, and averaging n/2 samples per half cuts the
+    noise by sqrt(n/4) against a plain difference of the window's end samples. Truncated at
+    the ends of the recording; 0 where a window holds a single sample. Below
+    ``MIN_WINDOW_SAMPLES / window`` Hz the window widens to hold that many samples.
+    """
+    tt = np.asarray(t, dtype=float)
+    v = np.asarray(values, dtype=float).reshape(tt.size, -1)
+    if tt.size > 1:  # hold at least MIN_WINDOW_SAMPLES samples at low measurement rates
+        window = max(window, MIN_WINDOW_SAMPLES * float(np.median(np.diff(tt))))
+    i = np.arange(tt.size)
+    lo = np.searchsorted(tt, tt - window / 2, side="left")
+    hi = np.searchsorted(tt, tt + window / 2, side="right")
+    rel = tt - (tt[0] if tt.size else 0.0)
+    ct = np.concatenate([[0.0], np.cumsum(rel)])
+    cv = np.vstack([np.zeros((1, v.shape[1])), np.cumsum(v - (v[0] if tt.size else 0.0), axis=0)])
+    n_left, n_right = (i + 1 - lo), (hi - i)
+    dt = (ct[hi] - ct[i]) / n_right - (ct[i + 1] - ct[lo]) / n_left
+    dv = (cv[hi] - cv[i]) / n_right[:, None] - (cv[i + 1] - cv[lo]) / n_left[:, None]
+    safe = np.where(dt > 0, dt, 1.0)[:, None]
+    return np.where((dt > 0)[:, None], dv / safe, 0.0)
 
 
 def robust_speed(ground_truth: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
-    """Planar speed (m/s) per sample: displacement across a centred window / its duration.
-
-    Near the ends the window is truncated; a sample with no other sample in its window gets 0.
-    """
+    """Planar speed (m/s) per sample from :func:`window_rates` of x and y."""
     gt = _check_ground_truth(ground_truth)
-    lo, hi, dt = _window(gt[:, 0], window)
-    disp = np.hypot(gt[hi, 1] - gt[lo, 1], gt[hi, 2] - gt[lo, 2])
-    return np.divide(disp, dt, out=np.zeros_like(disp), where=dt > 0)
+    rate = window_rates(gt[:, 0], gt[:, 1:3], window)
+    return np.hypot(rate[:, 0], rate[:, 1])
 
 
 def robust_turn_rate(ground_truth: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
-    """|yaw rate| (deg/s) per sample: wrapped heading change across the centred window / dt."""
-    from isoplan.spec.metrics.common import recast_deg
-
+    """|yaw rate| (deg/s) per sample from :func:`window_rates` of the unwrapped heading."""
     gt = _check_ground_truth(ground_truth)
-    if gt.shape[1] < 4:
+    if gt.shape[1] < 4 or gt.shape[0] == 0:
         return np.zeros(gt.shape[0])
-    lo, hi, dt = _window(gt[:, 0], window)
-    turn = np.abs(recast_deg(gt[hi, 3] - gt[lo, 3]))
-    return np.divide(turn, dt, out=np.zeros_like(turn), where=dt > 0)
+    heading = np.unwrap(gt[:, 3], period=360.0)
+    return np.abs(window_rates(gt[:, 0], heading, window)[:, 0])
 
 
 def standstill_intervals(

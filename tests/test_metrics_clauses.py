@@ -12,6 +12,7 @@ from isoplan.spec.metrics.passage import traversal_time
 from isoplan.spec.trial import Event, Solid
 from scipy.stats import beta
 from test_metrics_common import make_record, make_trial
+from test_metrics_standstill import naive_speed
 
 HZ = 100
 
@@ -104,9 +105,14 @@ def test_detection_distance_and_stopping_clearance_by_hand() -> None:
     assert rate.value == 0.75 and rate.samples == (1.0, 1.0, 1.0, 0.0)
     assert (rate.ci_low, rate.ci_high) == (pytest.approx(beta.ppf(0.025, 3, 2)),
                                           pytest.approx(0.975 ** 0.25))  # fmt: skip
-    # the 0.25 s speed window first reads < 0.9 m/s at t = 2.10 s (x = 2.095 m): front at
-    # 2.495 m, object face at 3.0 m
-    assert ms["detection_distance_mean"].value == pytest.approx(0.505, abs=1e-9)
+    # the reaction sample from the plain-loop speed twin: approach speed 1 m/s (the
+    # cruise), first sample below 0.9 m/s after reaching it
+    v = np.array(naive_speed(braking_run()))
+    assert np.median(v[v >= 0.5 * v.max()]) == pytest.approx(1.0)
+    t_r = braking_run()[np.flatnonzero(v < 0.9)[0], 0]
+    assert t_r == pytest.approx(2.09)
+    # x(2.09) = 2 + 0.09 - 0.09² / 2 = 2.08595 m: front at 2.48595 m, object face at 3.0 m
+    assert ms["detection_distance_mean"].value == pytest.approx(3.0 - 2.48595, abs=1e-9)
     assert ms["detection_distance_mean"].n == 3
     # at rest from x = 2.5 m: front at 2.9 m
     assert ms["stopping_clearance_min"].value == pytest.approx(0.1, abs=1e-9)

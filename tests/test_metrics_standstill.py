@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from isoplan.spec.errors import MetricError
@@ -9,6 +11,24 @@ from isoplan.spec.standstill import attained_poses, robust_speed, standstill_int
 from test_metrics_common import make_trial
 
 HZ = 100
+
+
+def naive_speed(gt: np.ndarray, window: float = 0.5) -> list[float]:
+    """Plain-loop twin of robust_speed: means of the two half windows, over their mean times."""
+    out = []
+    for i in range(len(gt)):
+        left = [j for j in range(len(gt)) if gt[i, 0] - window / 2 <= gt[j, 0] <= gt[i, 0]]
+        right = [j for j in range(len(gt)) if gt[i, 0] <= gt[j, 0] <= gt[i, 0] + window / 2]
+
+        def mean(idx: list[int], c: int) -> float:
+            return sum(gt[j, c] for j in idx) / len(idx)
+
+        dt = mean(right, 0) - mean(left, 0)
+        if dt <= 0:
+            out.append(0.0)
+            continue
+        out.append(math.hypot(mean(right, 1) - mean(left, 1), mean(right, 2) - mean(left, 2)) / dt)
+    return out
 
 
 def segment(t0: float, t1: float, p0, p1) -> np.ndarray:
@@ -42,20 +62,33 @@ def trial():
 
 def test_intervals_of_a_stop_and_go_run() -> None:
     iv = standstill_intervals(two_goal_run(), 0.01, 1.0)
-    # the 0.88 s of rest before the start (window reaches the motion at 0.875 s) is too short
+    # the 0.76 s of rest before the start (the half window reaches the motion) is too short
     assert iv.shape == (2, 2)
-    # arrival at 5 s; the centred 0.25 s window at 5.12 s starts at the first rest sample
-    assert iv[0] == pytest.approx([5.12, 6.88], abs=1e-9)
-    assert iv[1] == pytest.approx([9.12, 11.0], abs=1e-9)
+    # arrival at 5.00 s at ~0.5025 m/s. At 5.21 s the left half [4.96, 5.21] holds 26 samples,
+    # 4 still moving (0.020 + 0.015 + 0.010 + 0.005 m short): 0.05 / 26 / 0.25 s = 7.7 mm/s;
+    # at 5.20 s five (0.075 m): 11.5 mm/s. Leaving at 7.00 s at ~1.005 m/s: at 6.78 s the
+    # right half holds 0.0603 m / 26 / 0.25 s = 9.3 mm/s, at 6.79 s 15.5 mm/s.
+    assert iv[0] == pytest.approx([5.21, 6.78], abs=1e-9)
+    assert iv[1, 1] == pytest.approx(11.0, abs=1e-9)
     assert standstill_intervals(two_goal_run(), 0.01, 3.0).shape == (0, 2)
     assert standstill_intervals(two_goal_run(), 0.01, 0.5).shape == (3, 2)
+
+
+def test_speed_matches_the_naive_twin() -> None:
+    gt = two_goal_run()[::3]  # keeps the plain loops fast
+    assert np.max(np.abs(robust_speed(gt) - naive_speed(gt))) < 1e-9
+    # at 1/0.07 Hz the window widens to hold 10 samples: 0.7 s
+    sparse = two_goal_run()[::7]
+    wide = 10 * float(np.median(np.diff(sparse[:, 0])))
+    assert wide == pytest.approx(0.7)
+    assert np.max(np.abs(robust_speed(sparse) - naive_speed(sparse, wide))) < 1e-9
 
 
 def test_attained_poses_average_after_the_standstill_time() -> None:
     got = attained_poses(two_goal_run(), trial())
     assert got[0, :2] == pytest.approx([2.01, 0.02], abs=1e-12)
-    # window [6.12, 6.62] s: 26 samples at -179.5 (z = +0.5), 25 at 179.5 (z = -0.5)
-    assert got[0, 2] == pytest.approx(-180.0 + 0.5 / 51, abs=1e-9)
+    # window [6.21, 6.71] s: 26 samples at 179.5 (z = -0.5), 25 at -179.5 (z = +0.5)
+    assert got[0, 2] == pytest.approx(180.0 - 0.5 / 51, abs=1e-9)
     assert got[1] == pytest.approx([2.0, 2.03, 90.5], abs=1e-12)
     assert np.isnan(got[2]).all()  # never reached
 
@@ -74,7 +107,7 @@ def test_speed_is_robust_to_measurement_noise() -> None:
     noisy[:, 1:3] += np.random.default_rng(0).normal(0, 2e-4, (len(gt), 2))
     raw = np.hypot(*np.diff(noisy[:, 1:3], axis=0).T) * HZ
     assert raw[50:90].max() > 0.02  # raw differences would never see a standstill
-    assert robust_speed(noisy)[20:85].max() < 0.01
+    assert robust_speed(noisy)[:70].max() < 0.01
     got = attained_poses(noisy, trial())
     assert got[0, :2] == pytest.approx([2.01, 0.02], abs=1e-4)
 
@@ -93,8 +126,10 @@ def test_turning_on_the_spot_is_not_a_standstill() -> None:
     gt[(gt[:, 0] >= 6.0) & (gt[:, 0] < 7.0), 3] = 180.0
     assert standstill_intervals(gt, 0.01, 0.5).shape == (3, 2)  # position alone: at rest
     iv = standstill_intervals(gt, 0.01, 0.5, radius=0.5)
-    assert iv[1, 0] == pytest.approx(6.12, abs=1e-9)  # once the turn has ended
+    # turning at 90°/s until 6.00 s; at 6.22 s the left half still holds 177.3°, 178.2°,
+    # 179.1°: 5.4° / 26 / 0.25 s = 0.83°/s, × 0.5 m = 7.2 mm/s (6.21 s: 12 mm/s)
+    assert iv[1, 0] == pytest.approx(6.22, abs=1e-9)
     t = trial()
     got = attained_poses(gt, make_trial(**{**t.__dict__, "evaluation": {
-        "standstill_speed": 0.01, "standstill_time": 0.5, "averaging_time": 0.3}}))  # fmt: skip
+        "standstill_speed": 0.01, "standstill_time": 0.5, "averaging_time": 0.25}}))  # fmt: skip
     assert got[0] == pytest.approx([2.01, 0.02, 180.0], abs=1e-12)
