@@ -38,6 +38,8 @@ if TYPE_CHECKING:
     from isoplan.spec.trial import Trial
 
 SEED_BITS = 63
+MAX_TRIALS = 2_000_000
+"""Largest schedule compiled (a plan beyond it is almost certainly a typo in a sweep)."""
 
 
 @dataclass(frozen=True)
@@ -112,6 +114,14 @@ def compile_plan(plan: Plan) -> Schedule:
                 issues.append(Issue(str(exc), field=f"tests.{name}"))
         if not configurations and not issues:
             issues.append(Issue("no configurations left after exclude", field=f"tests.{name}"))
+        if len(trials) + n * len(configurations) > MAX_TRIALS:
+            raise PlanError(
+                Issue(
+                    f"the plan expands to more than {MAX_TRIALS:,} trials "
+                    f"({len(configurations)} configurations x {n} trials in {name} alone)",
+                    field=f"tests.{name}",
+                )
+            )
         trials += _order(plan, name, ctx, configurations, n, len(trials), loads)
     if issues:
         raise PlanError(issues)

@@ -354,3 +354,44 @@ def test_ids_do_not_depend_on_firmware_but_plan_hash_does() -> None:
     b = compile_plan(only(data, "pose", trials=10))
     assert [t.trial_id for t in a.trials] == [t.trial_id for t in b.trials]
     assert a.plan_hash != b.plan_hash
+
+
+def test_schedule_size_is_bounded() -> None:
+    from isoplan.spec.errors import PlanError
+
+    plan = only(
+        full_data(), "obstacle_detection", lateral=[f"{i} mm" for i in range(250)], trials=100_000
+    )
+    with pytest.raises(PlanError, match="more than 2,000,000 trials"):
+        compile_plan(plan)
+
+
+def _shuffle_keys(value: Any, rng: Any) -> Any:
+    if isinstance(value, dict):
+        keys = list(value)
+        rng.shuffle(keys)
+        return {k: _shuffle_keys(value[k], rng) for k in keys}
+    if isinstance(value, list):
+        return [_shuffle_keys(v, rng) for v in value]
+    return value
+
+
+def test_any_key_order_gives_the_same_schedule() -> None:
+    import random
+
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    raw = yaml.safe_load((PLANS / "full.yaml").read_text())
+    reference = compile_plan(load_plan(PLANS / "full.yaml"))
+    ids = [(t.trial_id, t.seed) for t in reference.trials]
+
+    @settings(max_examples=15, deadline=None)
+    @given(st.integers(min_value=0, max_value=2**32))
+    def check(seed: int) -> None:
+        text = yaml.safe_dump(_shuffle_keys(raw, random.Random(seed)), sort_keys=False)
+        s = compile_plan(load_plan_text(text, "shuffled.yaml", str(PLANS)))
+        assert s.plan_hash == reference.plan_hash
+        assert [(t.trial_id, t.seed) for t in s.trials] == ids
+
+    check()

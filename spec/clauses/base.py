@@ -183,6 +183,7 @@ class _SectionScope:
 class TestSection(Model):
     """Fields every clause section shares (ISO 18646-2 4.4: rated speed and load)."""
 
+    __test__: ClassVar[bool] = False  # not a pytest test class despite its name
     clause: ClassVar[str]
     clause_number: ClassVar[str]
     default_trials: ClassVar[int]
