@@ -497,7 +497,7 @@ def _data_path(data: Any, loc: tuple[Any, ...], kind: str) -> tuple[Any, ...]:
         ):
             current = current[part]
             path.append(part)
-        elif i == len(loc) - 1 and kind == "missing" and isinstance(part, str):
+        elif i == len(loc) - 1 and kind == "missing":
             path.append(part)
     return tuple(path)
 
@@ -528,6 +528,8 @@ def _issue(doc: Document, path: tuple[Any, ...], errs: list[dict[str, Any]]) -> 
     if first["type"] == "extra_forbidden":
         return doc.issue(path, _unknown_key(path), key=True)
     if first["type"] == "missing":
+        if path and isinstance(path[-1], int):
+            return doc.issue(path[:-1], f"too few values: item [{path[-1]}] is missing")
         return doc.issue(path, f"missing required key '{path[-1]}'" if path else "missing")
     messages: list[str] = []
     for e in sorted(errs, key=lambda e: e["type"] != "value_error"):

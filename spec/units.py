@@ -94,6 +94,12 @@ def convert(value: Any, dim: Dimension, *, allow_lu: bool = False) -> float:
         raise UnitError(f"expected a {dim.name} such as '{_example(dim)}' (units: {accepted})")
     if isinstance(value, (int, float)):
         raise UnitError(f"{value} has no unit: write a {dim.name} with one of {accepted}")
+    match = _QUANTITY.match(value)
+    if not match:
+        raise UnitError(
+            f"'{value}' is not a {dim.name}: write a number and a unit, e.g. "
+            f"'{_example(dim)}' (units: {accepted})"
+        )
     q = parse_quantity(value)
     if not q.unit:
         raise UnitError(f"'{value}' has no unit: write a {dim.name} with one of {accepted}")

@@ -215,3 +215,14 @@ def test_combinations_must_name_declared_objects_and_axes() -> None:
     data["tests"]["narrow_passage"] = {"widths": ["0.8 m"], "clearances": ["0.1 m"]}
     with pytest.raises(Exception, match="either clearances or widths"):
         Plan.model_validate(data)
+
+
+def test_short_pair_is_located_on_the_list() -> None:
+    data = full_data()
+    data["tests"]["mapping"]["area"] = ["8 L_U"]
+    doc = load_document_text("isoplan: 1\n")
+    doc.data = data
+    with pytest.raises(
+        PlanError, match=r"tests.mapping.area: too few values: item \[1\] is missing"
+    ):
+        plan_from_document(doc)

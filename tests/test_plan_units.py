@@ -57,8 +57,12 @@ def test_wrong_dimension_names_both() -> None:
 def test_unknown_unit_and_garbage() -> None:
     with pytest.raises(UnitError, match="unknown unit 'furlong'"):
         convert("3 furlong", units.LENGTH)
-    with pytest.raises(UnitError, match="is not a quantity"):
+    with pytest.raises(
+        UnitError, match=r"'fast' is not a speed: write a number and a unit, e.g. '1.2 m/s'"
+    ):
         convert("fast", units.SPEED)
+    with pytest.raises(UnitError, match="is not a quantity"):
+        units.parse_quantity("fast")
     with pytest.raises(UnitError, match="expected a speed"):
         convert(True, units.SPEED)
     with pytest.raises(UnitError, match="expected a length"):
