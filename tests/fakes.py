@@ -23,6 +23,7 @@ import json
 import os
 import time
 from collections import defaultdict
+from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
@@ -69,6 +70,20 @@ def make_schedule(n: int, *, configurations: tuple[str, ...] = ("straight/none",
         key = configurations[i // per]
         trials.append(make_trial(i, configuration_key=key, repetition=i % per))
     return trials
+
+
+def small_plan(tmp_path: Path, trials: int = 3, name: str = "plan.yaml", **changes: Any) -> Path:
+    """plans/full.yaml reduced to clause 5 straight paths (2 loads x ``trials``), written
+    to ``tmp_path / name``; ``changes`` replace top-level sections."""
+    import yaml
+
+    data = yaml.safe_load((Path(__file__).resolve().parents[1] / "plans" / "full.yaml").read_text())
+    data["tests"] = {"pose": {"paths": ["straight"], "trials": trials}}
+    data["deviations"] = [{"rule": "5.3-trials-minimum", "what": f"{trials} pose trials", "reason": "fast tests"}]  # fmt: skip
+    data.update(changes)
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
 
 
 def fake_record(trial: Trial) -> TrialRecord:

@@ -12,22 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
+from fakes import small_plan
 from isoplan.runner.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 FAKE = "fakes:FakeBackend"
-
-
-def small_plan(tmp_path: Path, trials: int = 3, name: str = "plan.yaml", **changes) -> Path:
-    """plans/full.yaml reduced to clause 5 straight paths (2 loads x ``trials``)."""
-    data = yaml.safe_load((ROOT / "plans" / "full.yaml").read_text())
-    data["tests"] = {"pose": {"paths": ["straight"], "trials": trials}}
-    data["deviations"] = [{"rule": "5.3-trials-minimum", "what": f"{trials} pose trials", "reason": "fast tests"}]  # fmt: skip
-    data.update(changes)
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(data, sort_keys=False))
-    return path
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
