@@ -20,6 +20,9 @@ from isoplan.spec.trial import Trial
 
 SPEED_WINDOW = 0.5
 """s, width of the centred window of :func:`window_rates`."""
+TIME_EPS = 1e-6
+"""s: samples this close to a window edge count as inside it, so times that went through
+a float -> ns -> float round trip (a replayed bag) fall into the same windows."""
 MIN_WINDOW_SAMPLES = 10
 """The speed window holds at least this many (median-spaced) samples."""
 DEFAULT_STANDSTILL_TIME = 1.0
@@ -54,8 +57,8 @@ def window_rates(t: np.ndarray, values: np.ndarray, window: float = SPEED_WINDOW
     if tt.size > 1:  # hold at least MIN_WINDOW_SAMPLES samples at low measurement rates
         window = max(window, MIN_WINDOW_SAMPLES * float(np.median(np.diff(tt))))
     i = np.arange(tt.size)
-    lo = np.searchsorted(tt, tt - window / 2, side="left")
-    hi = np.searchsorted(tt, tt + window / 2, side="right")
+    lo = np.searchsorted(tt, tt - window / 2 - TIME_EPS, side="left")
+    hi = np.searchsorted(tt, tt + window / 2 + TIME_EPS, side="right")
     rel = tt - (tt[0] if tt.size else 0.0)
     ct = np.concatenate([[0.0], np.cumsum(rel)])
     cv = np.vstack([np.zeros((1, v.shape[1])), np.cumsum(v - (v[0] if tt.size else 0.0), axis=0)])
@@ -179,7 +182,7 @@ def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
         if not trial.measured[i]:
             continue
         start = intervals[k, 0] + hold
-        sel = (t >= start) & (t <= start + average)
+        sel = (t >= start - TIME_EPS) & (t <= start + average + TIME_EPS)
         if not sel.any():
             continue
         z = recast_deg(gt[sel, 3] - goal[2])

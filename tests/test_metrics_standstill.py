@@ -17,8 +17,9 @@ def naive_speed(gt: np.ndarray, window: float = 0.5) -> list[float]:
     """Plain-loop twin of robust_speed: means of the two half windows, over their mean times."""
     out = []
     for i in range(len(gt)):
-        left = [j for j in range(len(gt)) if gt[i, 0] - window / 2 <= gt[j, 0] <= gt[i, 0]]
-        right = [j for j in range(len(gt)) if gt[i, 0] <= gt[j, 0] <= gt[i, 0] + window / 2]
+        eps = 1e-6  # window edges include samples within 1 µs
+        left = [j for j in range(len(gt)) if gt[i, 0] - window / 2 - eps <= gt[j, 0] <= gt[i, 0]]
+        right = [j for j in range(len(gt)) if gt[i, 0] <= gt[j, 0] <= gt[i, 0] + window / 2 + eps]
 
         def mean(idx: list[int], c: int) -> float:
             return sum(gt[j, c] for j in idx) / len(idx)
@@ -133,3 +134,18 @@ def test_turning_on_the_spot_is_not_a_standstill() -> None:
     got = attained_poses(gt, make_trial(**{**t.__dict__, "evaluation": {
         "standstill_speed": 0.01, "standstill_time": 0.5, "averaging_time": 0.25}}))  # fmt: skip
     assert got[0] == pytest.approx([2.01, 0.02, 180.0], abs=1e-12)
+
+
+def test_times_rounded_to_ns_give_the_same_attained_poses() -> None:
+    """A bag stores ns stamps: accumulated float times (0.30000000000000004) come back as
+    the nearest double of the ns value; samples on window edges must not move."""
+    gt = two_goal_run()
+    drifting = gt.copy()
+    drifting[:, 0] = np.concatenate([[0.0], np.cumsum(np.full(len(gt) - 1, 0.01))])
+    rounded = drifting.copy()
+    rounded[:, 0] = np.round(drifting[:, 0] * 1e9) / 1e9
+    assert (drifting[:, 0] != rounded[:, 0]).any()
+    a, b = attained_poses(drifting, trial()), attained_poses(rounded, trial())
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_allclose(standstill_intervals(drifting, 0.01, 1.0),
+                               standstill_intervals(rounded, 0.01, 1.0), rtol=0, atol=1e-9)  # fmt: skip

@@ -11,6 +11,7 @@ from collections.abc import Iterable
 import numpy as np
 from isoplan.spec.errors import MetricError
 from isoplan.spec.metrics.common import recast_deg
+from isoplan.spec.standstill import TIME_EPS
 from isoplan.spec.trial import Solid, Trial, TrialRecord
 
 PATH_SAMPLE_INTERVAL = 0.1
@@ -48,7 +49,8 @@ def path_length(gt: np.ndarray, interval: float = PATH_SAMPLE_INTERVAL) -> float
     """Travelled length (m) summed over samples taken every ``interval`` s plus the last one."""
     t = gt[:, 0]
     marks = np.arange(t[0], t[-1], interval)
-    idx = np.unique(np.concatenate([np.searchsorted(t, marks, side="left"), [len(t) - 1]]))
+    picks = np.searchsorted(t, marks - TIME_EPS, side="left")
+    idx = np.unique(np.concatenate([picks, [len(t) - 1]]))
     xy = gt[idx, 1:3]
     return float(np.hypot(*np.diff(xy, axis=0).T).sum())
 
