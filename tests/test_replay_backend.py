@@ -168,6 +168,22 @@ def test_manifest_of_csv_and_tum_files_with_start_and_end(tmp_path: Path) -> Non
         backend.execute(trials[2], deadline=1.0)
 
 
+def test_manifest_declares_termination_duration_and_conditions(tmp_path: Path) -> None:
+    _write_csv(tmp_path / "one.csv", _drive([(0, 0), (2, 0)], [1.0, 3.0]))
+    (tmp_path / "m.yaml").write_text(
+        "- {trial: a, file: one.csv, termination: aborted_by_robot, duration: 3.5, conditions: {temperature_degC: 21.5}}\n"  # fmt: skip
+        "- {trial: b, file: one.csv}\n"
+    )
+    trials = [_trial("a", 0, goal=(2.0, 0.0, 0.0)), _trial("b", 1, goal=(2.0, 0.0, 0.0))]
+    a, b = _records(_backend(tmp_path / "m.yaml", trials), trials)
+    assert (a.termination, a.duration, a.conditions) == ("aborted_by_robot", 3.5, {"temperature_degC": 21.5})  # fmt: skip
+    assert (b.termination, b.conditions) == ("goal_reached", {})
+    assert b.duration == pytest.approx(1.0 + 4.0 + 3.0 - 0.01)
+    (tmp_path / "m.yaml").write_text("- {trial: a, file: one.csv, termination: crashed}\n")
+    with pytest.raises(PlanError, match="0.termination: Input should be 'goal_reached'"):
+        _backend(tmp_path / "m.yaml", trials)
+
+
 def test_manifest_errors_are_located(tmp_path: Path) -> None:
     _write_csv(tmp_path / "one.csv", _drive([(0, 0), (1, 0)], [1.0, 1.0]))
     manifest = tmp_path / "m.yaml"
@@ -198,7 +214,10 @@ def test_manifest_map_and_quoted_ids(tmp_path: Path) -> None:
     rec = _backend(tmp_path / "m.yaml", [trial]).execute(trial, deadline=1.0)
     np.testing.assert_array_equal(rec.occupancy_map.data, data)
     (tmp_path / "m.yaml").write_text("- {trial: 0042, file: loop.csv}\n")
-    with pytest.raises(PlanError, match="0.trial: Value error, a trial id is text; YAML read 34 as a number: quote it"):  # fmt: skip  (YAML 1.1 octal)
+    with pytest.raises(
+        PlanError,
+        match="0.trial: Value error, a trial id is text; YAML read 34 as a number: quote it",
+    ):  # fmt: skip  (YAML 1.1 octal)
         _backend(tmp_path / "m.yaml", [trial])
 
 

@@ -3,7 +3,9 @@
 ``file`` is relative to the manifest; ``start``/``end`` are seconds in the file's own time
 base (the TUM/CSV first column, the bag's header stamps) and default to the file's first
 and last ground-truth sample. t = 0 of the trial is ``start``. ``map`` (optional) is a ROS
-map_server YAML for clause 10 trials recorded without a map topic. Example::
+map_server YAML for clause 10 trials recorded without a map topic; ``termination``,
+``duration`` and ``conditions`` (optional) declare what the lab logged beside the
+trajectory. Example::
 
     - {trial: pose-straight-none-r01, file: tum/trial01.txt}
     - {trial: pose-straight-none-r02, file: session.mcap, start: 1733050012.5, end: 1733050031}
@@ -13,13 +15,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from isoplan.backends.logs.map_server import read_map_server
 from isoplan.backends.logs.model import Recording, seconds_to_ns
 from isoplan.backends.replay.segment import Segment, Segmentation
 from isoplan.spec.errors import Issue, PlanError
-from pydantic import BaseModel, ConfigDict, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 
 class ManifestEntry(BaseModel):
@@ -33,6 +36,12 @@ class ManifestEntry(BaseModel):
     end: float | None = None
     map: str | None = None
     """A ROS map_server YAML (clause 10 trials recorded without an OccupancyGrid topic)."""
+    termination: Literal["goal_reached", "stopped", "time_limit", "aborted_by_robot"] | None = None
+    """How the trial ended, when the lab logged it (else derived, docs/replay.md)."""
+    duration: float | None = Field(None, gt=0)
+    """s, when the lab logged it (else the segment length)."""
+    conditions: dict[str, float] = Field(default_factory=dict)
+    """Recorded test conditions: temperature_degC, humidity_pct, illuminance_lx, battery_pct."""
 
     @field_validator("trial", mode="before")
     @classmethod
@@ -100,7 +109,8 @@ def manifest_segments(
         start = int(t[0]) if e.start is None else _ns(e.start)
         end = int(t[-1]) if e.end is None else _ns(e.end)
         grid = read_map_server(path.parent / e.map) if e.map is not None else None
-        found[e.trial] = Segment(e.trial, rec, start, end, "manifest", occupancy_map=grid)
+        declared = {k: v for k, v in (("termination", e.termination), ("duration", e.duration), ("conditions", e.conditions)) if v}  # fmt: skip
+        found[e.trial] = Segment(e.trial, rec, start, end, "manifest", declared, grid)
     return found
 
 

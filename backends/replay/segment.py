@@ -14,9 +14,9 @@ class Segment:
     """``[start_ns, end_ns]`` of ``recording`` holds one trial; ``start_ns`` is its t = 0.
 
     ``mode`` is how it was found: ``markers`` (isoplan's trial markers), ``manifest`` or
-    ``auto`` (standstill detection). ``marker`` is the end marker of an isoplan run bag
-    (``outcome`` and, when the writer recorded them, ``termination``, ``duration``,
-    ``conditions``); empty otherwise.
+    ``auto`` (standstill detection). ``marker`` holds what the log declares about the trial:
+    the end marker of an isoplan run bag (``outcome`` and, when the writer recorded them,
+    ``termination``, ``duration``, ``conditions``) or the same keys of a manifest entry.
     """
 
     trial_id: str
