@@ -381,10 +381,11 @@ def run_schedule(
         observer.stop()
     counts = store.counts(run_id)
     summary = RunSummary(run_id, status, counts, [], message)
-    if status == "completed" and counts.get("pending", 0) == 0 and counts.get("skipped", 0) == 0:
+    if counts.get("pending", 0) == 0 and counts.get("skipped", 0) == 0:
+        summary.status = "completed"  # every trial is stored, however the loop ended
         summary.metrics = compute_results(store, run_id, evaluator)
     elif status == "completed":
-        status = summary.status = "incomplete"
+        summary.status = "incomplete"
     store.finish_run(run_id, summary.status)
     return summary
 

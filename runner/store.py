@@ -232,6 +232,9 @@ class Store:
             raise StoreError(f"{self.path} is an SQLite database but not an isoplan store")
         try:
             self._prepare(tables)
+        except sqlite3.Error as exc:
+            self._db.close()
+            raise StoreError(f"cannot use store {self.path}: {exc}") from exc
         except BaseException:
             self._db.close()
             raise
