@@ -137,10 +137,11 @@ def test_report_lists_provenance_findings_defaults_and_conditions(outline: Outli
 
 
 def test_results_tables_have_units_n_and_ci(outline: Outline) -> None:
-    pose = [r for r in outline.rows if len(r) == 7 and r[1] in ("A_p", "R_p")]
-    assert pose, "no clause-5 results rows"
+    pose = [r for r in outline.rows if {"A_p", "R_p"} & set(r) and len(r) >= 5]
+    assert len(pose) >= 8, "no clause-5 results rows"
     for row in pose:
-        assert row[3] == "mm" and row[4].isdigit() and row[5].startswith("[")
+        i = row.index("A_p" if "A_p" in row else "R_p")
+        assert row[i + 2] == "mm" and row[i + 3].isdigit() and row[i + 4].startswith("[")
 
 
 def test_acceptance_checks_are_shown(outline: Outline) -> None:

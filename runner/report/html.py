@@ -17,6 +17,7 @@ from typing import Any
 
 from isoplan.runner.report.checks import Check, check_configuration
 from isoplan.runner.report.data import ClauseSection, MetricRow, ReportData
+from isoplan.runner.report.plan_units import unit_at, with_unit
 from isoplan.runner.report.plots import render_svg
 
 CSS = """
@@ -135,16 +136,48 @@ def _flatten(value: Any, prefix: str = "") -> list[tuple[str, Any]]:
     return [(prefix, value)]
 
 
+def _plan_value(path: str, value: Any) -> str:
+    """A plan value as text with its unit (from the plan schema); lists item by item."""
+    if isinstance(value, Mapping):
+        return ", ".join(f"{k}: {_plan_value(f'{path}.{k}', v)}" for k, v in value.items())
+    if isinstance(value, (list, tuple)):
+        return "; ".join(_plan_value(path, v) for v in value) if value else "none"
+    return with_unit(value, unit_at(path))
+
+
+def _plan_kv(plan: Mapping[str, Any], root: str) -> str:
+    """The plan section ``root`` as a key/value table, every quantity with its unit."""
+    rows = _flatten(plan.get(root) or {}, root)
+    return _kv((path[len(root) + 1 :], _Raw(escape(_plan_value(path, v)))) for path, v in rows)
+
+
+class _Raw(str):
+    """Text already escaped for HTML."""
+
+
 def _value(v: Any) -> str:
+    if isinstance(v, _Raw):
+        return str(v)
     if isinstance(v, (list, tuple)):
         if all(isinstance(x, (str, int, float, bool)) or x is None for x in v):
             return escape(", ".join(str(x) for x in v))
         return "<br>".join(_value(x) for x in v)
     if isinstance(v, Mapping):
-        return escape(", ".join(f"{k}: {x}" for k, x in v.items()))
+        return escape(_params(v))
     if isinstance(v, float):
         return f"{v:.6g}"
     return escape("" if v is None else str(v))
+
+
+def _params(v: Any) -> str:
+    """Configuration parameters (SI, as the compiler resolved them) in compact text."""
+    if isinstance(v, Mapping):
+        return ", ".join(f"{k}: {_params(x)}" for k, x in v.items() if x is not None)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_params(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
 
 
 def _provenance(report: ReportData) -> str:
@@ -169,8 +202,6 @@ def _provenance(report: ReportData) -> str:
 
 
 def _robot(report: ReportData) -> str:
-    robot = report.plan.get("robot") or {}
-    rows = _flatten(robot)
     lu_rows = "".join(
         f"<tr><td>{c.number}</td><td>{escape(c.title)}</td>"
         f'<td class="num">{", ".join(f"{lu * 1000:.0f} mm" for lu in c.length_units)}</td>'
@@ -178,7 +209,7 @@ def _robot(report: ReportData) -> str:
         for c in report.clauses
     )
     return (
-        _kv(rows)
+        _plan_kv(report.plan, "robot")
         + "<h3>Length unit L_U per test (ISO 18646-2 4.5)</h3>"
         + "<table><tr><th>Clause</th><th>Test</th><th>L_U</th><th>Reason if increased</th></tr>"
         + lu_rows
@@ -203,7 +234,9 @@ def _conditions(report: ReportData) -> str:
     preparations = plan.get("preparations") or (plan.get("robot") or {}).get("preparations") or []
     return (
         "<h3>Declared environmental and surface conditions</h3>"
-        + _kv(_flatten(plan.get("conditions") or {}))
+        + _plan_kv(plan, "conditions")
+        + "<h3>Readiness (4.1)</h3>"
+        + _plan_kv(plan, "readiness")
         + "<h3>Recorded during the trials</h3>"
         + (
             "<table><tr><th>Quantity</th><th>min</th><th>max</th><th>mean</th><th>trials</th></tr>"
@@ -219,7 +252,7 @@ def _conditions(report: ReportData) -> str:
             else "<p>none declared</p>"
         )
         + "<h3>Facility: measurement system, landmarks, surface</h3>"
-        + _kv(_flatten(plan.get("facility") or {}))
+        + _plan_kv(plan, "facility")
     )
 
 
@@ -238,8 +271,12 @@ def _findings(report: ReportData) -> str:
     )
     out += "<h3>Declared deviations</h3>"
     out += (
-        "<table><tr><th>Deviation</th></tr>"
-        + "".join(f"<tr><td>{_value(d)}</td></tr>" for d in report.deviations)
+        "<table><tr><th>Rule</th><th>Deviation</th><th>Reason</th></tr>"
+        + "".join(
+            f"<tr><td>{escape(str(d.get('rule', '')))}</td><td>{escape(str(d.get('what', '')))}"
+            f"</td><td>{escape(str(d.get('reason', '')))}</td></tr>"
+            for d in report.deviations
+        )
         + "</table>"
         if report.deviations
         else "<p>none declared</p>"
@@ -251,7 +288,8 @@ def _defaults(report: ReportData) -> str:
     if not report.defaults_used:
         return "<p>No project [default] was used: every value came from the plan.</p>"
     rows = "".join(
-        f"<tr><td><code>{escape(str(d))}</code></td><td>{_value(_at(report.plan, d))}</td></tr>"
+        f"<tr><td><code>{escape(str(d))}</code></td>"
+        f"<td>{escape(_plan_value(str(d), _at(report.plan, d)))}</td></tr>"
         for d in report.defaults_used
     )
     return (
@@ -280,24 +318,44 @@ def display(value: float | None, unit: str) -> tuple[str, str]:
 
 
 def _results(metrics: Sequence[MetricRow]) -> str:
+    """The results of a clause, grouped by configuration (the configuration cell spans its
+    rows; a note shared by all its metrics is shown once)."""
     if not metrics:
         return "<p>No results: no eligible trial.</p>"
-    rows = []
+    groups: dict[str, list[MetricRow]] = {}
     for m in metrics:
-        v, unit = display(m.value, m.unit)
-        lo, _ = display(m.ci_low, m.unit)
-        hi, _ = display(m.ci_high, m.unit)
-        ci = f"[{lo}, {hi}]" if m.ci_low is not None or m.ci_high is not None else "—"
-        warn = f'<span class="warn">{escape(m.warning)}</span>' if m.warning else ""
-        rows.append(
-            f"<tr><td>{escape(m.configuration)}</td><td>{escape(m.name)}</td>"
-            f'<td class="num">{v}</td><td>{escape(unit)}</td><td class="num">{m.n}</td>'
-            f'<td class="num">{ci}</td><td>{warn}</td></tr>'
-        )
+        groups.setdefault(m.configuration, []).append(m)
+    rows = []
+    for config, group in groups.items():
+        notes = {m.warning for m in group}
+        shared = notes.pop() if len(notes) == 1 else None
+        for i, m in enumerate(group):
+            v, unit = display(m.value, m.unit)
+            lo, _ = display(m.ci_low, m.unit)
+            hi, _ = display(m.ci_high, m.unit)
+            ci = f"[{lo}, {hi}]" if m.ci_low is not None or m.ci_high is not None else "—"
+            head = (
+                f'<td rowspan="{len(group)}" class="config">{escape(config)}</td>' if i == 0 else ""
+            )
+            note = m.warning if shared is None else (shared if i == 0 else None)
+            note_cell = (
+                f'<td rowspan="{len(group)}">{_note(shared)}</td>'
+                if shared is not None and i == 0
+                else ("" if shared is not None else f"<td>{_note(note)}</td>")
+            )
+            rows.append(
+                f'<tr>{head}<td>{escape(m.name)}</td><td class="num">{v}</td>'
+                f'<td>{escape(unit)}</td><td class="num">{m.n}</td><td class="num">{ci}</td>'
+                f"{note_cell}</tr>"
+            )
     return (
         "<table class='results'><tr><th>Configuration</th><th>Result</th><th>Value</th>"
         "<th>Unit</th><th>n</th><th>95 % CI</th><th>Note</th></tr>" + "".join(rows) + "</table>"
     )
+
+
+def _note(text: str | None) -> str:
+    return f'<span class="warn">{escape(text)}</span>' if text else ""
 
 
 def _checks(checks: Sequence[Check]) -> str:
