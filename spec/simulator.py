@@ -83,7 +83,7 @@ class RobotProfile(_Strict):
         0.02, gt=0, description="m/s, the lowest speed commanded while a goal is not reached."
     )
     brake_fraction: float = Field(
-        0.6,
+        0.7,
         gt=0,
         le=1,
         description="share of the acceleration limit the planner of the speed profile uses.",
@@ -147,7 +147,7 @@ class SimulatorSettings(_Strict):
     plant_rate: Hertz = Field(100.0, gt=0, description="Hz, plant and encoder update rate.")
     controller_rate: Hertz = Field(20.0, gt=0, description="Hz, path-following controller rate.")
     contact_rate: Hertz = Field(
-        20.0, gt=0, description="Hz, SceneGraph contact and clearance queries."
+        50.0, gt=0, description="Hz, SceneGraph contact and clearance queries."
     )
     wheel_radius: Metres = Field(0.08, gt=0, description="m, nominal drive-wheel radius.")
     track: Metres | None = Field(
@@ -183,7 +183,7 @@ class SimulatorSettings(_Strict):
         0.08, gt=0, description="s, wheel-speed time constant of the unloaded robot."
     )
     max_accel: float = Field(
-        0.8, gt=0, description="m/s^2, acceleration limit of the unloaded robot (scales 1/mass)."
+        1.0, gt=0, description="m/s^2, acceleration limit of the unloaded robot (scales 1/mass)."
     )
     max_angular_speed: float = Field(90.0, gt=0, description="deg/s, yaw rate limit.")
     default_mass: float = Field(60.0, gt=0, description="kg, robot mass when the plan has none.")
@@ -206,6 +206,12 @@ class SimulatorSettings(_Strict):
     )
     slow_speed: MetresPerSecond = Field(
         0.35, gt=0, description="m/s, speed limit inside the slow zone."
+    )
+    shadow_depth: Metres = Field(
+        0.3,
+        ge=0,
+        description="m behind every LiDAR return that the planner treats as occupied "
+        "(unseen parts of an obstacle).",
     )
     detection_margin: Metres = Field(
         0.05,

@@ -214,7 +214,8 @@ class RobotCore:
         )
         self.lidar_on = (not self.cut.empty) or bool(self.landmarks) or self.behaviour.mapping
         self.last_scan: np.ndarray | None = None
-        self.known_points = np.zeros((0, 2))
+        self.hit_points = np.zeros((0, 2))
+        self.shadow_points = np.zeros((0, 2))
         self.obstacle_gap = math.inf
         self._known_keys: set[tuple[int, int]] = set()
 
@@ -306,9 +307,7 @@ class RobotCore:
                 if sid not in self.contacts:
                     self.contacts.add(sid)
                     self.event("contact", sid)
-                    # The bumper halts the robot at once.
-                    self.wl = self.wr = self.cmd_l = self.cmd_r = 0.0
-                    self.v_cmd = self.w_cmd = 0.0
+                    # The bumper triggers an emergency stop (at the drive's limits).
                     self._halt("contact")
 
     # ----------------------------------------------------------------- plant
@@ -483,16 +482,17 @@ class RobotCore:
         b = self.behaviour
         if b.watch or b.replan or b.plan_at_start or b.mapping:
             pts = self.lidar.points(ranges, self.xe, self.ye, self.the)
-            if (b.replan or b.plan_at_start) and len(self.known_points):
-                kp = self.known_points
+            if (b.replan or b.plan_at_start) and len(self.hit_points):
+                kp = self.hit_points
                 d2 = (kp[:, 0] - self.xe) ** 2 + (kp[:, 1] - self.ye) ** 2
                 self.obstacle_gap = math.sqrt(float(d2.min())) - 0.5 * math.hypot(
                     self.length, self.width
                 )
+            if b.replan or b.plan_at_start:
+                self._clear_shadows(ranges)
             learned = (b.replan or b.plan_at_start) and self._remember(pts)
             if learned and b.replan and self.phase == "drive" and self._route_blocked():
-                self.replans += 1
-                self.phase = "plan"
+                self._halt("obstacle")  # stop, then replan from rest with what is known
             if b.mapping and self.mapper is not None:
                 self.mapper.insert(ranges, self.lidar.angles, self.xe, self.ye, self.the)
             if b.watch and self.phase == "drive" and len(pts):
@@ -518,8 +518,41 @@ class RobotCore:
                 self._known_keys.add(key)
                 new.append(i)
         if new:
-            self.known_points = np.vstack([self.known_points, pts[new]])
+            fresh = pts[new]
+            # What lies behind a return is unknown: remember a shadow of `shadow_depth`
+            # behind it (along the beam) so plans do not cut through unseen obstacle parts.
+            ray = fresh - np.array([self.xe, self.ye])
+            ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
+            depth = self.settings.shadow_depth
+            steps = np.arange(0.1, depth + 1e-9, 0.1) if depth > 0 else np.zeros(0)
+            self.hit_points = np.vstack([self.hit_points, fresh])
+            self.shadow_points = np.vstack([self.shadow_points, *(fresh + k * ray for k in steps)])
         return len(new)
+
+    @property
+    def known_points(self) -> np.ndarray:
+        """Obstacle points the planner avoids: LiDAR returns and their unseen shadows."""
+        return np.vstack([self.hit_points, self.shadow_points])
+
+    def _clear_shadows(self, ranges: np.ndarray) -> None:
+        """Forget shadow points that a beam of this scan has now seen to be free."""
+        sp = self.shadow_points
+        if not len(sp):
+            return
+        angles = self.lidar.angles
+        n = len(angles)
+        dx, dy = sp[:, 0] - self.xe, sp[:, 1] - self.ye
+        r = np.hypot(dx, dy)
+        bearing = np.arctan2(dy, dx) - self.the
+        bearing = (bearing + math.pi) % TWO_PI - math.pi
+        idx = np.rint((bearing - angles[0]) / (angles[1] - angles[0])).astype(np.int64)
+        if self.settings.lidar.field_of_view >= 360.0:
+            idx %= n
+        inside = (idx >= 0) & (idx < n) & (r < self.settings.lidar.range)
+        beam = np.where(inside, ranges[np.clip(idx, 0, n - 1)], -np.inf)
+        seen_free = inside & (beam > r + 0.05)
+        if seen_free.any():
+            self.shadow_points = sp[~seen_free]
 
     def _watch(self, pts: np.ndarray) -> None:
         """Stop when a LiDAR return enters the path envelope ahead (clause 6)."""

@@ -30,6 +30,8 @@ _GRID = 0.02
 RELAX_RADIUS = 0.3
 """m around the start within which the inflation margin is not required."""
 PLAN_ATTEMPTS = 3
+SWEEP_STEP = math.radians(3.0)
+"""rad between checked headings when the dense re-check sweeps a turn in place."""
 """OMPL runs per request when a found path fails the differential-drive re-check."""
 
 
@@ -148,8 +150,12 @@ class SE2Planner:
     def _dense_ok(self, pts: list[tuple[float, float, float]]) -> bool:
         res = self.settings.planner_resolution
         for (x0, y0, a0), (x1, y1, a1) in zip(pts, pts[1:], strict=False):
-            n = max(1, int(math.ceil(math.hypot(x1 - x0, y1 - y0) / res)))
             da = math.atan2(math.sin(a1 - a0), math.cos(a1 - a0))
+            n = max(
+                1,
+                int(math.ceil(math.hypot(x1 - x0, y1 - y0) / res)),
+                int(math.ceil(abs(da) / SWEEP_STEP)),
+            )
             for i in range(n + 1):
                 f = i / n
                 if not self.valid(x0 + f * (x1 - x0), y0 + f * (y1 - y0), a0 + f * da):
