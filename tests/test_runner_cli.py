@@ -59,6 +59,7 @@ def test_resume_refuses_a_changed_plan_and_shows_the_change(tmp_path: Path, caps
     assert store.read_bytes() == before
     code, out, err = run_cli(capsys, "run", str(plan), "--backend", FAKE, "--store", str(store), "--resume", "last")  # fmt: skip
     assert code == 0, err
+    assert "resuming: 2 of 6 trials already stored" in out
     with sqlite3.connect(store) as db:
         assert db.execute("SELECT COUNT(*), COUNT(DISTINCT trial_id) FROM trials").fetchone() == (6, 6)  # fmt: skip
         assert db.execute("SELECT status, resumes FROM runs").fetchone() == ("completed", 1)
@@ -179,3 +180,14 @@ def test_signal_stops_cleanly_and_prints_the_resume_command(tmp_path: Path, sig)
         assert db.execute("SELECT status FROM runs").fetchone()[0] == "interrupted"
         done, records = db.execute("SELECT (SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL), (SELECT COUNT(*) FROM records)").fetchone()  # fmt: skip
     assert 5 <= done < 80 and records == done  # nothing half-stored
+
+
+def test_resume_reuses_the_backend_settings_of_the_first_session(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "s.db"
+    plan = str(small_plan(tmp_path))
+    code, _, _ = run_cli(capsys, "run", plan, "--backend", FAKE, "--store", str(store), "--fail-fast", "-o", 'script={"*": ["robot"]}')  # fmt: skip
+    assert code == 1
+    code, out, err = run_cli(capsys, "run", plan, "--backend", FAKE, "--store", str(store), "--resume", "last")  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(store) as db:
+        assert {r[0] for r in db.execute("SELECT outcome FROM trials")} == {"failed_by_robot"}

@@ -176,6 +176,8 @@ def command(
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
             store.resume_run(run.id)
+            if not settings_map:  # the backend settings of the first session (e.g. --connect)
+                settings_map = dict(run.options.get("settings", {}))
         else:
             rid = store.create_run(
                 trials=trials,
@@ -235,6 +237,8 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
     for f in prepared.findings:
         if f["level"] != "error" or f["accepted"]:
             progress.note(f"{f['level']}: clause {f['clause']} {f['rule']}: {f['message']}")
+    if run.backend_version and run.backend_version != str(cls.version):
+        progress.note(f"warning: run {run.id} began on {backend} {run.backend_version}; resuming on {cls.version}")  # fmt: skip
     total = len(store.trials(run.id))
     progress.note(f"run {run.id}: {total} trials of {plan_path} on {backend} {cls.version}, store {store_path}")  # fmt: skip
 
