@@ -77,7 +77,16 @@ def canonical(value: Any) -> str:
 
 def trial_id(clause: str, configuration_json: str, repetition: int) -> str:
     """Stable id of a trial: sha256 of clause, canonical configuration and repetition."""
-    digest = hashlib.sha256(f"{clause}\n{configuration_json}\n{repetition}".encode())
+    return _finish_id(_id_prefix(clause, configuration_json), repetition)
+
+
+def _id_prefix(clause: str, configuration_json: str) -> Any:
+    return hashlib.sha256(f"{clause}\n{configuration_json}\n".encode())
+
+
+def _finish_id(prefix: Any, repetition: int) -> str:
+    digest = prefix.copy()
+    digest.update(str(repetition).encode())
     return digest.hexdigest()[:16]
 
 
@@ -235,13 +244,15 @@ class _TrialFactory:
         self.config = config
         self.params = json.loads(canonical(dict(config.params)))
         self.params_json = canonical(self.params)
+        # trial_id() of this configuration without re-hashing its JSON for every repetition
+        self._id_prefix = _id_prefix(clause, self.params_json)
         self.footprint = (ctx.robot_length, ctx.robot_width)
         self.lu = ctx.lu
         self.speed = ctx.speed
 
     def make(self, repetition: int, order: int) -> Trial:
         c = self.config
-        tid = trial_id(self.clause, self.params_json, repetition)
+        tid = _finish_id(self._id_prefix, repetition)
         return self.trial_type(
             trial_id=tid,
             clause=self.clause,  # type: ignore[arg-type]

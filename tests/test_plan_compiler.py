@@ -119,6 +119,13 @@ def test_full_plan_has_every_clause_and_six_pose_configurations() -> None:
     assert len(pose) == 6 and set(pose.values()) == {10}
     assert [t.order for t in s.trials] == list(range(len(s.trials)))
     assert len({t.trial_id for t in s.trials}) == len(s.trials)
+    for t in s.trials[::7]:
+        assert t.trial_id == trial_id(
+            t.clause,
+            json.dumps(t.configuration, sort_keys=True, separators=(",", ":")),
+            t.repetition,
+        )
+        assert t.seed == trial_seed(20261214, t.trial_id)
     for t in s.trials:
         assert Trial.from_json(json.loads(json.dumps(t.to_json()))) == t
         assert 0 <= t.seed < 2**63
