@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from importlib import import_module
+from types import ModuleType
 
 from isoplan.spec.errors import MetricError
 from isoplan.spec.metrics.common import Metric
@@ -26,7 +27,7 @@ MODULES: dict[str, str] = {
 """Clause name -> module of isoplan.spec.metrics (a closed registry: the standard fixes it)."""
 
 
-def _module(clause: str):
+def _module(clause: str) -> ModuleType:
     if clause not in MODULES:
         raise MetricError(f"no result formulas for clause {clause!r}")
     return import_module(f"isoplan.spec.metrics.{MODULES[clause]}")

@@ -190,3 +190,12 @@ def test_importing_the_spec_package_does_not_import_scipy() -> None:
         "assert 'scipy' not in sys.modules, 'scipy imported'\n"
     )
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_public_api_names_resolve() -> None:
+    import isoplan.spec as spec
+
+    for name in spec.__all__:
+        assert getattr(spec, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute"):
+        _ = spec.not_a_metric

@@ -311,7 +311,9 @@ def _tls_line(points: np.ndarray, fallback_dir: np.ndarray) -> tuple[np.ndarray,
     return centre, v[:, 1]
 
 
-def extract_corner(cells: np.ndarray, feature: Feature, solids: Sequence[Solid], radius: float):
+def extract_corner(
+    cells: np.ndarray, feature: Feature, solids: Sequence[Solid], radius: float
+) -> np.ndarray | None:
     """Corner position in F from the occupied cells near it, or None (see module docstring)."""
     found = _corner_lines(feature, solids)
     if found is None:

@@ -15,7 +15,7 @@ RT_p = max_i (l̄_i + 3 S_li), l_ij = |crossing_ij - barycentre_i|.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -263,7 +263,7 @@ def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> 
             key = f"{CLAUSE}/{configuration}"
             pts = acc.stations
 
-            def boot(which: int):
+            def boot(which: int) -> Callable[[np.ndarray], np.ndarray]:
                 return lambda batch: _at_rt(pts, batch)[which]
 
             for which, name, val, samples in ((0, "AT_p", acc.AT_p, acc.per_trial_accuracy),

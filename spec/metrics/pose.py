@@ -14,7 +14,7 @@ circular mean of o_j).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -108,7 +108,7 @@ def pose_characteristics(command: Sequence[float], attained: np.ndarray) -> Pose
     )
 
 
-def _boot_a_p(command: np.ndarray):
+def _boot_a_p(command: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
     def stat(batch: np.ndarray) -> np.ndarray:
         bary = batch[..., :2].mean(axis=1)
         return np.hypot(bary[:, 0] - command[0], bary[:, 1] - command[1])
