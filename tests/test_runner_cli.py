@@ -32,7 +32,7 @@ def test_run_prints_results_and_run_id_last(tmp_path: Path, capsys) -> None:
     lines = out.strip().splitlines()
     rid = lines[-1].removeprefix("run: ")
     assert lines[-1].startswith("run: ") and len(rid) == 20
-    assert "completed: completed 6" in out and "A_p" in out and "R_o" in out
+    assert "run completed: 6 completed" in out and "A_p" in out and "R_o" in out
     assert (tmp_path / "s-runs" / f"{rid}.mcap").stat().st_size > 0
 
     code, out, _ = run_cli(capsys, "results", rid, "--store", str(store), "--json")

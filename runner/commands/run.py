@@ -262,8 +262,8 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
             bag.close()
     if bag is not None and bag.error:
         click.echo(f"warning: {bag.error}", err=True)
-    counts = ", ".join(f"{k} {v}" for k, v in sorted(summary.counts.items()))
-    click.echo(f"{summary.status}: {counts}" + (f" ({summary.message})" if summary.message else ""))
+    counts = ", ".join(f"{v} {k}" for k, v in sorted(summary.counts.items()))
+    click.echo(f"run {summary.status}: {counts}" + (f" ({summary.message})" if summary.message else ""))  # fmt: skip
     if summary.status in ("completed",):
         render_tables(store.metrics(run.id), out)
     else:
