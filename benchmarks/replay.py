@@ -8,9 +8,11 @@ written with the ``mcap`` package from CDR records built with numpy. Then prints
 - read + segment by the trial markers (``ReplayBackend.open``), target < 60 s;
 - read + automatic segmentation by standstills of the same recording without markers;
 - building every trial's record (slices, gap checks, attained poses);
+- with ``--db3``: the same recording as a sqlite3 bag (written by rosbags, slow), read and
+  segmented automatically;
 - with ``--rosbags``: reading the ground truth with rosbags message by message instead.
 
-Run: ``/work/venv/bin/python benchmarks/replay.py [--minutes 60] [--keep DIR] [--rosbags]``
+Run: ``/work/venv/bin/python benchmarks/replay.py [--minutes 60] [--keep DIR] [--db3] [--rosbags]``
 """
 
 from __future__ import annotations
@@ -119,6 +121,17 @@ def generate(path: Path, minutes: float, markers: bool) -> int:
     return trials
 
 
+def _copy_to_db3(mcap: Path, out: Path) -> None:
+    """The ground truth of an MCAP file rewritten by rosbags' sqlite3 writer."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    with AnyReader([mcap]) as reader, Writer(out, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:  # fmt: skip
+        conn = w.add_connection("/isoplan/ground_truth", rosio.POSE_STAMPED, typestore=rosio.typestore())  # fmt: skip
+        for _, t_ns, raw in reader.messages(reader.connections):
+            w.write(conn, t_ns, raw)
+
+
 def _open(log: Path, trials: list[Trial] | None) -> tuple[ReplayBackend, float]:
     settings = {"log": str(log)} | ({"schedule": trials} if trials else {})
     backend = ReplayBackend(BackendOptions(plan=None, settings=settings))
@@ -131,6 +144,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0)
     ap.add_argument("--keep", type=Path, help="directory to keep (and reuse) the generated bags in")
+    ap.add_argument("--db3", action="store_true", help="also time a sqlite3 bag of the recording")
     ap.add_argument("--rosbags", action="store_true", help="also time rosbags message by message")
     args = ap.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="isoplan-replay-bench-"))
@@ -155,6 +169,15 @@ def main() -> None:
 
     backend, dt = _open(plain, trials)
     print(f"read + automatic segmentation: {dt:6.2f} s  ({len(backend.segments)} trials)")
+
+    if args.db3:
+        db3 = work / "plain_db3"
+        if not db3.exists():
+            t = time.perf_counter()
+            _copy_to_db3(plain, db3)
+            print(f"generated {db3.name} (rosbags writer) in {time.perf_counter() - t:.1f} s")
+        backend, dt = _open(db3, trials)
+        print(f"db3: read + automatic segm.:   {dt:6.2f} s  ({len(backend.segments)} trials)")
 
     if args.rosbags:
         from rosbags.highlevel import AnyReader

@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 from isoplan.backends import rosio
-from isoplan.backends.logs import BagTopics, read_log
+from isoplan.backends.logs import BagTopics, db3_poses, read_log
+from isoplan.backends.logs.cdr_poses import FastPathUnavailable
 from isoplan.backends.logs.clean import clean_track
-from isoplan.backends.logs.mcap_poses import FastPathUnavailable, read_pose_topic
+from isoplan.backends.logs.mcap_poses import read_pose_topic
 from isoplan.backends.logs.model import Track
 from isoplan.spec.errors import BackendProtocolError, BackendUnavailable
 
@@ -193,6 +194,33 @@ def test_fast_path_equals_rosbags_on_a_zstd_mcap_from_the_mcap_package(tmp_path:
         slow = [rosio.decode_pose(reader.deserialize(raw, c.msgtype)) for c, _, raw in reader.messages(conns)]  # fmt: skip
     np.testing.assert_array_equal(rec.ground_truth.t_ns, [s[0] for s in slow])
     np.testing.assert_array_equal(rec.ground_truth.poses, np.asarray([s[1:] for s in slow]))
+
+
+def test_db3_fast_path_equals_rosbags_with_mixed_frame_ids(tmp_path: Path) -> None:
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    rng = np.random.default_rng(7)
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
+        gt = w.add_connection(GT, rosio.POSE_STAMPED, typestore=rosio.typestore())
+        other = w.add_connection("/other", rosio.POSE_STAMPED, typestore=rosio.typestore())
+        for i in range(3000):
+            x, y, th = rng.normal(size=3) * [2, 2, 90]
+            frame = "m" if i % 3 else "a_much_longer_frame"
+            w.write(gt, 10 + i, rosio.serialize(rosio.pose_stamped(1000 + i, x, y, th, frame)))
+            w.write(other, 10 + i, rosio.serialize(rosio.pose_stamped(i, -x, y, th, frame)))
+    db3 = next((tmp_path / "bag").glob("*.db3"))
+    fast = db3_poses.read_pose_topic([db3], GT)
+    with AnyReader([tmp_path / "bag"]) as reader:
+        conns = [c for c in reader.connections if c.topic == GT]
+        msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
+    np.testing.assert_array_equal(fast.stamp_ns, [rosio.stamp_ns(m) for m in msgs])
+    np.testing.assert_array_equal(fast.log_ns, 10 + np.arange(3000))
+    expected = [(m.pose.position.x, m.pose.position.y, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w) for m in msgs]  # fmt: skip
+    np.testing.assert_array_equal(fast.values, expected)
+    _write_rosbags(tmp_path / "odom", "sqlite3", n=20)
+    with pytest.raises(FastPathUnavailable, match="not cdr"):
+        db3_poses.read_pose_topic(list((tmp_path / "odom").glob("*.db3")), "/odom")
 
 
 def test_fast_path_refuses_other_types(tmp_path: Path) -> None:

@@ -1,8 +1,9 @@
 """ROS 2 bags: MCAP and sqlite3 (.db3) bag directories, bare ``.mcap`` and ``.db3`` files.
 
 Read with rosbags' ``AnyReader`` (embedded message definitions, else the ROS 2 Jazzy
-typestore); a ``PoseStamped`` ground-truth topic stored in MCAP goes through the numpy fast
-path of :mod:`isoplan.backends.logs.mcap_poses`. Poses, odometry and maps are stamped with
+typestore); a ``PoseStamped`` trajectory topic goes through the numpy fast paths of
+:mod:`isoplan.backends.logs.mcap_poses` (MCAP) and :mod:`isoplan.backends.logs.db3_poses`
+(sqlite3). Poses, odometry and maps are stamped with
 ``header.stamp`` (capture time), unless every stamp of a topic is zero (a driver that does
 not fill it), then with the log time; trial markers and events (``std_msgs/String`` JSON)
 carry the log time.
@@ -18,8 +19,9 @@ from typing import Any
 
 import numpy as np
 from isoplan.backends import rosio
+from isoplan.backends.logs import db3_poses, mcap_poses
+from isoplan.backends.logs.cdr_poses import FastPathUnavailable
 from isoplan.backends.logs.clean import poses_from_quaternions
-from isoplan.backends.logs.mcap_poses import FastPathUnavailable, read_pose_topic
 from isoplan.backends.logs.model import Recording, Stamped, Track
 from isoplan.spec.errors import BackendProtocolError, BackendUnavailable
 
@@ -138,10 +140,14 @@ def _json(msg: Any, topic: str, t_ns: int) -> dict[str, Any]:
     return value
 
 
-def _mcap_files(path: Path) -> list[Path]:
-    if path.suffix == ".mcap":
-        return [path]
-    return sorted(path.glob("*.mcap")) if path.is_dir() else []
+def _storage_files(path: Path) -> tuple[Any, list[Path]]:
+    """The fast-path reader and the storage files of a bag (MCAP or sqlite3)."""
+    for suffix, module in ((".mcap", mcap_poses), (".db3", db3_poses)):
+        if path.suffix == suffix:
+            return module, [path]
+        if path.is_dir() and (files := sorted(path.glob(f"*{suffix}"))):
+            return module, files
+    return None, []
 
 
 def _track(reader: Any, path: Path, topic: str, msgtype: str, notes: list[str]) -> Track:
@@ -150,11 +156,11 @@ def _track(reader: Any, path: Path, topic: str, msgtype: str, notes: list[str]) 
         raise BackendProtocolError(
             f"{path}: topic {topic} has type {msgtype}; a trajectory must be one of {', '.join(POSE_TYPES)}"
         )
-    files = _mcap_files(path)
+    fast, files = _storage_files(path)
     frame_id = next((m.header.frame_id for _, m in _messages(reader, topic)), "")
-    if msgtype == rosio.POSE_STAMPED and files:
+    if msgtype == rosio.POSE_STAMPED and fast is not None:
         try:
-            cols = read_pose_topic(files, topic)
+            cols = fast.read_pose_topic(files, topic)
         except FastPathUnavailable as why:
             notes.append(f"{topic}: read with rosbags ({why})")
         else:

@@ -1,28 +1,23 @@
 """Fast path: PoseStamped topics of MCAP files read straight from the chunks with numpy.
 
-A ``geometry_msgs/msg/PoseStamped`` CDR record (little endian) is: 4-byte encapsulation
-header ``00 01 00 00``, ``stamp.sec`` int32 at 4, ``stamp.nanosec`` uint32 at 8, the
-``frame_id`` length L (with its NUL) at 12, the characters, padding to 8 bytes (relative
-to the end of the header), then seven float64: position x, y, z, orientation x, y, z, w.
-With a constant frame_id the records have a constant size, so a chunk is a table.
-
-The walk below touches only record headers in Python; the fields are gathered with numpy
-per chunk. Every chunk's first and last message is checked against a real deserialise
-(rosbags); any surprise (other encoding, big endian, odd sizes, a mismatch) returns None
-and the caller falls back to rosbags. Measured: 3.6 M poses in about a second
-(benchmarks/replay.py).
+Chunks are decompressed (zstd, lz4 or none); a chunk holding only equal-size messages of
+the topic is a table (one numpy check), otherwise a Python walk over the record headers
+finds the topic's messages. The CDR fields are then decoded in bulk per chunk by
+:mod:`isoplan.backends.logs.cdr_poses` (verified against rosbags). Any surprise raises
+``FastPathUnavailable`` and the caller falls back to rosbags. Measured: 3.6 M poses read
+and segmented in about 3 s (benchmarks/replay.py).
 """
 
 from __future__ import annotations
 
 import mmap
 import struct
-from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
 
 import numpy as np
 from isoplan.backends import rosio
+from isoplan.backends.logs.cdr_poses import FastPathUnavailable, PoseColumns, decode, gather
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END, OP_FOOTER = (
@@ -35,19 +30,6 @@ OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK, OP_DATA_END, OP_FOOTER = (
 )
 _HEAD = struct.Struct("<BQ")
 _MSG_HEAD = 9 + 22  # opcode + length, channel id + sequence + log time + publish time
-
-
-class FastPathUnavailable(Exception):
-    """The fast path does not apply to this file; read it with rosbags instead."""
-
-
-@dataclass
-class PoseColumns:
-    """Raw columns of one topic: header stamp and log time (ns), x, y, qx, qy, qz, qw."""
-
-    stamp_ns: np.ndarray
-    log_ns: np.ndarray
-    values: np.ndarray  # (N, 6)
 
 
 def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
@@ -65,13 +47,7 @@ def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
             memoryview(mm) as view,
         ):
             parts += _read_file(view, topic, path)
-    if not parts:
-        return PoseColumns(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 6)))
-    return PoseColumns(
-        np.concatenate([p.stamp_ns for p in parts]),
-        np.concatenate([p.log_ns for p in parts]),
-        np.concatenate([p.values for p in parts]),
-    )
+    return PoseColumns.concatenate(parts)
 
 
 def _read_file(buf: memoryview, topic: str, path: Path) -> list[PoseColumns]:
@@ -193,37 +169,8 @@ def _walk(buf: bytes, state: _Channels) -> np.ndarray:
     return np.asarray(found, dtype=np.int64)
 
 
-def _gather(u8: np.ndarray, at: np.ndarray, dtype: str) -> np.ndarray:
-    size = np.dtype(dtype).itemsize
-    return u8[at[:, None] + np.arange(size)].view(dtype)[:, 0]
-
-
 def _extract(u8: np.ndarray, starts: np.ndarray) -> PoseColumns:
-    """Fields of the PoseStamped records at ``starts``, verified against rosbags."""
-    lengths = _gather(u8, starts + 1, "<u8").astype(np.int64)
-    log_ns = _gather(u8, starts + 15, "<u8").astype(np.int64)
-    data = starts + _MSG_HEAD
-    size = lengths - 22
-    if not ((u8[data] == 0) & (u8[data + 1] == 1)).all():
-        raise FastPathUnavailable("not little-endian CDR")
-    sec = _gather(u8, data + 4, "<i4").astype(np.int64)
-    nsec = _gather(u8, data + 8, "<u4").astype(np.int64)
-    str_len = _gather(u8, data + 12, "<u4").astype(np.int64)
-    base = data + 4 + (12 + str_len + 7) // 8 * 8
-    if not (base + 56 == data + size).all():
-        raise FastPathUnavailable("PoseStamped records of unexpected size")
-    cols = [0, 8, 24, 32, 40, 48]  # x, y, qx, qy, qz, qw (z at 16 is not needed)
-    values = np.column_stack([_gather(u8, base + c, "<f8") for c in cols])
-    columns = PoseColumns(sec * 1_000_000_000 + nsec, log_ns, values)
-    for i in {0, len(starts) - 1}:
-        _verify(bytes(u8[data[i] : data[i] + size[i]]), columns, i)
-    return columns
-
-
-def _verify(raw: bytes, columns: PoseColumns, i: int) -> None:
-    msg = rosio.deserialize(raw, rosio.POSE_STAMPED)
-    p, q = msg.pose.position, msg.pose.orientation
-    expected = (rosio.stamp_ns(msg), p.x, p.y, q.x, q.y, q.z, q.w)
-    got = (int(columns.stamp_ns[i]), *columns.values[i].tolist())
-    if expected != got:
-        raise FastPathUnavailable(f"fast path disagrees with rosbags: {got} != {expected}")
+    """Fields of the PoseStamped message records starting at ``starts``."""
+    lengths = gather(u8, starts + 1, "<u8").astype(np.int64)
+    log_ns = gather(u8, starts + 15, "<u8").astype(np.int64)
+    return decode(u8, starts + _MSG_HEAD, lengths - 22, log_ns)

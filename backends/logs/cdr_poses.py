@@ -1,0 +1,74 @@
+"""PoseStamped CDR records decoded in bulk with numpy (the fast paths for large logs).
+
+A ``geometry_msgs/msg/PoseStamped`` CDR record (little endian) is: 4-byte encapsulation
+header ``00 01 00 00``, ``stamp.sec`` int32 at 4, ``stamp.nanosec`` uint32 at 8, the
+``frame_id`` length L (with its NUL) at 12, the characters, padding to 8 bytes (relative
+to the end of the header), then seven float64: position x, y, z, orientation x, y, z, w.
+The frame_id length is read per record, so records of different frame_ids mix freely.
+The first and last record of every batch are checked against a real deserialise
+(rosbags); any surprise raises :class:`FastPathUnavailable` and the caller falls back to
+rosbags.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from isoplan.backends import rosio
+
+
+class FastPathUnavailable(Exception):
+    """The fast path does not apply to this log; read it with rosbags instead."""
+
+
+@dataclass
+class PoseColumns:
+    """Raw columns of one topic: header stamp and log time (ns), x, y, qx, qy, qz, qw."""
+
+    stamp_ns: np.ndarray
+    log_ns: np.ndarray
+    values: np.ndarray  # (N, 6)
+
+    @classmethod
+    def concatenate(cls, parts: list[PoseColumns]) -> PoseColumns:
+        if not parts:
+            return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 6)))
+        return cls(
+            np.concatenate([p.stamp_ns for p in parts]),
+            np.concatenate([p.log_ns for p in parts]),
+            np.concatenate([p.values for p in parts]),
+        )
+
+
+def gather(u8: np.ndarray, at: np.ndarray, dtype: str) -> np.ndarray:
+    """The little-endian scalars of ``dtype`` starting at byte offsets ``at`` of ``u8``."""
+    size = np.dtype(dtype).itemsize
+    return u8[at[:, None] + np.arange(size)].view(dtype)[:, 0]
+
+
+def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray) -> PoseColumns:
+    """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified."""
+    if not ((u8[data] == 0) & (u8[data + 1] == 1)).all():
+        raise FastPathUnavailable("not little-endian CDR")
+    sec = gather(u8, data + 4, "<i4").astype(np.int64)
+    nsec = gather(u8, data + 8, "<u4").astype(np.int64)
+    str_len = gather(u8, data + 12, "<u4").astype(np.int64)
+    base = data + 4 + (12 + str_len + 7) // 8 * 8
+    if not (base + 56 == data + size).all():
+        raise FastPathUnavailable("PoseStamped records of unexpected size")
+    cols = [0, 8, 24, 32, 40, 48]  # x, y, qx, qy, qz, qw (z at 16 is not needed)
+    values = np.column_stack([gather(u8, base + c, "<f8") for c in cols])
+    columns = PoseColumns(sec * 1_000_000_000 + nsec, log_ns, values)
+    for i in {0, len(data) - 1}:
+        _verify(bytes(u8[data[i] : data[i] + size[i]]), columns, i)
+    return columns
+
+
+def _verify(raw: bytes, columns: PoseColumns, i: int) -> None:
+    msg = rosio.deserialize(raw, rosio.POSE_STAMPED)
+    p, q = msg.pose.position, msg.pose.orientation
+    expected = (rosio.stamp_ns(msg), p.x, p.y, q.x, q.y, q.z, q.w)
+    got = (int(columns.stamp_ns[i]), *columns.values[i].tolist())
+    if expected != got:
+        raise FastPathUnavailable(f"fast path disagrees with rosbags: {got} != {expected}")
