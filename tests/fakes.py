@@ -29,7 +29,7 @@ from typing import Any, ClassVar
 import numpy as np
 from isoplan.backends.base import Backend, BackendOptions, Capability
 from isoplan.spec.errors import BackendProtocolError, RobotFailure, TrialAborted
-from isoplan.spec.trial import Event, Trial, TrialRecord
+from isoplan.spec.trial import Event, OccupancyGrid, Trial, TrialRecord
 
 ALL = frozenset(Capability)
 
@@ -100,6 +100,7 @@ def fake_record(trial: Trial) -> TrialRecord:
     )
     return TrialRecord(
         trial_id=trial.trial_id,
+        occupancy_map=fake_map(trial) if trial.clause == "mapping" else None,
         ground_truth=ground_truth,
         attained=attained,
         termination="goal_reached",
@@ -108,6 +109,32 @@ def fake_record(trial: Trial) -> TrialRecord:
         events=(Event(float(t[-1]), "goal_reached", str(len(trial.command_poses) - 1)),),
         conditions={"temperature_degC": 22.0, "humidity_pct": 40.0, "illuminance_lx": 450.0},
     )
+
+
+def fake_map(trial: Trial, resolution: float = 0.05) -> OccupancyGrid:
+    """A perfect map of the trial's solids over its area (or the solids' extent)."""
+    solids = trial.objects
+    if trial.area is not None:
+        x0, y0, x1, y1 = trial.area
+    else:
+        xs = [o.x for o in solids] or [0.0]
+        ys = [o.y for o in solids] or [0.0]
+        x0, y0, x1, y1 = min(xs) - 2, min(ys) - 2, max(xs) + 2, max(ys) + 2
+    x0, y0, x1, y1 = x0 - 1.0, y0 - 1.0, x1 + 1.0, y1 + 1.0
+    cols, rows = int(np.ceil((x1 - x0) / resolution)), int(np.ceil((y1 - y0) / resolution))
+    cx = x0 + (np.arange(cols) + 0.5) * resolution
+    cy = y0 + (np.arange(rows) + 0.5) * resolution
+    gx, gy = np.meshgrid(cx, cy)
+    occupied = np.zeros((rows, cols), dtype=bool)
+    for o in solids:
+        c, s_ = np.cos(np.radians(o.theta_deg)), np.sin(np.radians(o.theta_deg))
+        dx, dy = gx - o.x, gy - o.y
+        if o.kind == "cylinder":
+            occupied |= np.hypot(dx, dy) <= o.length / 2
+        else:
+            u, v = c * dx + s_ * dy, -s_ * dx + c * dy
+            occupied |= (np.abs(u) <= o.length / 2) & (np.abs(v) <= o.width / 2)
+    return OccupancyGrid(np.where(occupied, 100, 0).astype(np.int8), resolution, (x0, y0, 0.0))
 
 
 class FakeBackend(Backend):

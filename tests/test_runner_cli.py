@@ -191,3 +191,20 @@ def test_resume_reuses_the_backend_settings_of_the_first_session(tmp_path: Path,
     assert code == 0, err
     with sqlite3.connect(store) as db:
         assert {r[0] for r in db.execute("SELECT outcome FROM trials")} == {"failed_by_robot"}
+
+
+SHIPPED = sorted(p.name for p in (ROOT / "plans").glob("*.yaml") if p.name != "lab-template.yaml")
+"""Every shipped plan but the lab template (ISO default trial counts: too long for CI)."""
+
+
+@pytest.mark.parametrize("plan", SHIPPED)
+def test_every_shipped_plan_runs_on_the_fake_backend(tmp_path: Path, capsys, plan: str) -> None:
+    store = tmp_path / "s.db"
+    code, out, err = run_cli(capsys, "run", str(ROOT / "plans" / plan), "--backend", FAKE, "--store", str(store), "--no-bag", "--accept-deviations")  # fmt: skip
+    assert code == 0, err
+    with sqlite3.connect(store) as db:
+        pending = db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NULL").fetchone()[0]
+        infra = db.execute("SELECT reason FROM trials WHERE outcome = 'infrastructure_error'").fetchall()  # fmt: skip
+        n_metrics = db.execute("SELECT COUNT(*) FROM metrics").fetchone()[0]
+    assert pending == 0 and infra == [] and n_metrics > 0
+    assert out.strip().splitlines()[-1].startswith("run: ")
