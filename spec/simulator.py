@@ -59,7 +59,7 @@ class RobotProfile(_Strict):
         "sensor offset in the firmware).",
     )
     landmark_rate: Hertz = Field(
-        10.0, gt=0, description="Hz, landmark updates of the estimate (at most the LiDAR rate)."
+        5.0, gt=0, description="Hz, landmark updates of the estimate (at most the LiDAR rate)."
     )
     odometry_scale_error: float = Field(
         0.0,

@@ -118,10 +118,9 @@ class RobotCore:
         self.planner = planner
         self.mapper = mapper
         rng = streams(
-            seed, ("hardware", "plant", "sensors", "lidar", "landmarks", "measure", "placement")
+            seed, ("hardware", "plant", "lidar", "landmarks", "measure", "placement")
         )
-        self._plant_noise = NormalStream(rng["plant"], 2)
-        self._sensor_noise = NormalStream(rng["sensors"], 3)
+        self._tick_noise = NormalStream(rng["plant"], 5)
         self._lidar_rng = rng["lidar"]
         self._landmark_noise = NormalStream(rng["landmarks"], 2, chunk=512)
         self._measure_noise = NormalStream(rng["measure"], 3)
@@ -164,6 +163,10 @@ class RobotCore:
         self.enc_sd = s.encoder_noise
         self.gyro_sd = math.radians(s.gyro_noise)
         self.gyro_bias = math.radians(s.gyro_bias)
+        self._lim = self.alpha_max * self.dt
+        self._gain = min(1.0, self.dt / self.tau)
+        self._m_per_tick = self.r_fw / self.ticks_per_rad
+        self._f_speed = self.dt / 0.1
 
         # True state: placement error around P0 (the operator places the robot).
         x0, y0, th0 = float(start[0]), float(start[1]), math.radians(start[2])
@@ -314,54 +317,54 @@ class RobotCore:
     def _plant(self) -> None:
         dt = self.dt
         # Motor lag and the mass-dependent acceleration limit.
-        lim = self.alpha_max * dt
-        gain = min(1.0, dt / self.tau)
+        lim = self._lim
+        gain = self._gain
         dl = (self.cmd_l - self.wl) * gain
         dr = (self.cmd_r - self.wr) * gain
         dl = lim if dl > lim else (-lim if dl < -lim else dl)
         dr = lim if dr > lim else (-lim if dr < -lim else dr)
-        self.wl += dl
-        self.wr += dr
-        self.phi_l += self.wl * dt
-        self.phi_r += self.wr * dt
-        # Ground contact: true radii, slip growing with acceleration.
-        n = self._plant_noise.row()
-        acc_l = abs(dl) * self.r_left / dt
-        acc_r = abs(dr) * self.r_right / dt
-        vl = self.wl * self.r_left * (1.0 - self.slip0 - self.slip_k * acc_l - self.slip_sd * n[0])
-        vr = self.wr * self.r_right * (1.0 - self.slip0 - self.slip_k * acc_r - self.slip_sd * n[1])
+        wl = self.wl + dl
+        wr = self.wr + dr
+        self.wl, self.wr = wl, wr
+        phi_l = self.phi_l + wl * dt
+        phi_r = self.phi_r + wr * dt
+        self.phi_l, self.phi_r = phi_l, phi_r
+        # Ground contact: true radii, slip growing with acceleration; then the sensors.
+        n0, n1, s0, s1, s2 = self._tick_noise.row()
+        rl, rr = self.r_left, self.r_right
+        k_acc = self.slip_k / dt
+        base = 1.0 - self.slip0
+        sd = self.slip_sd
+        vl = wl * rl * (base - k_acc * abs(dl) * rl - sd * n0)
+        vr = wr * rr * (base - k_acc * abs(dr) * rr - sd * n1)
         v = 0.5 * (vl + vr)
         om = (vr - vl) / self.track_true
         x0, y0, th0 = self.x, self.y, self.th
         mid = th0 + 0.5 * om * dt
-        self.x = x0 + v * dt * math.cos(mid)
-        self.y = y0 + v * dt * math.sin(mid)
-        self.th = th0 + om * dt
+        x1 = x0 + v * dt * math.cos(mid)
+        y1 = y0 + v * dt * math.sin(mid)
+        th1 = th0 + om * dt
+        self.x, self.y, self.th = x1, y1, th1
         self.v, self.om = v, om
         # Measurement system (clause 5.3): true pose at its own rate, with its noise.
-        t1 = (self.k + 1) * dt
+        t0 = self.t
+        t1 = t0 + dt
         while self.gt_next <= t1 + 1e-9:
-            f = (self.gt_next - self.t) / dt
+            f = (self.gt_next - t0) / dt
             self._record_ground_truth(
-                self.gt_next,
-                x0 + f * (self.x - x0),
-                y0 + f * (self.y - y0),
-                th0 + f * (self.th - th0),
+                self.gt_next, x0 + f * (x1 - x0), y0 + f * (y1 - y0), th0 + f * (th1 - th0)
             )
         # Encoders (wheel rotation, slip unseen) and gyro -> odometry -> EKF predict.
-        s = self._sensor_noise.row()
-        el = int(math.floor(self.phi_l * self.ticks_per_rad + self.enc_sd * s[0]))
-        er = int(math.floor(self.phi_r * self.ticks_per_rad + self.enc_sd * s[1]))
-        dsl = (el - self.enc_l) / self.ticks_per_rad * self.r_fw
-        dsr = (er - self.enc_r) / self.ticks_per_rad * self.r_fw
+        tpr = self.ticks_per_rad
+        el = math.floor(phi_l * tpr + self.enc_sd * s0)
+        er = math.floor(phi_r * tpr + self.enc_sd * s1)
+        ds = 0.5 * ((el - self.enc_l) + (er - self.enc_r)) * self._m_per_tick
         self.enc_l, self.enc_r = el, er
-        ds = 0.5 * (dsl + dsr)
-        dth = (om + self.gyro_bias + self.gyro_sd * s[2]) * dt
+        dth = (om + self.gyro_bias + self.gyro_sd * s2) * dt
         self._predict(ds, dth)
         # Speed estimates filtered over ~0.1 s (single encoder ticks are 0.1 mm).
-        f = dt / 0.1
-        self.ve += f * (ds / dt - self.ve)
-        self.ome += f * (dth / dt - self.ome)
+        self.ve += self._f_speed * (ds / dt - self.ve)
+        self.ome += self._f_speed * (dth / dt - self.ome)
 
     def _record_ground_truth(self, t: float, x: float, y: float, th: float) -> None:
         n = self._measure_noise.row()
