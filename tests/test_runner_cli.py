@@ -153,11 +153,13 @@ def test_backends_lists_versions_capabilities_and_import_errors(monkeypatch, cap
     assert "broken" in out and "cannot import backend module 'no_such_module_xyz'" in out
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_stops_cleanly_and_prints_the_resume_command(tmp_path: Path, sig) -> None:
+@pytest.mark.parametrize(
+    ("sig", "jobs"), [(signal.SIGINT, 1), (signal.SIGTERM, 1), (signal.SIGINT, 2)]
+)
+def test_signal_stops_cleanly_and_prints_the_resume_command(tmp_path: Path, sig, jobs) -> None:
     plan = small_plan(tmp_path, trials=40)
     store = tmp_path / "s.db"
-    cmd = [sys.executable, "-m", "isoplan.runner.cli", "run", str(plan), "--backend", "tests.fakes:FakeBackend", "--store", str(store), "-o", "sleep=0.05"]  # fmt: skip
+    cmd = [sys.executable, "-m", "isoplan.runner.cli", "run", str(plan), "--backend", "tests.fakes:FakeBackend", "--store", str(store), "-o", "sleep=0.05", "--jobs", str(jobs)]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
     deadline = time.monotonic() + 20
     while time.monotonic() < deadline:

@@ -165,7 +165,15 @@ def command(
     options: tuple[str, ...],
     no_bag: bool,
 ) -> int:
-    """Execute a plan's trials on a backend and store the results."""
+    """Execute a plan's trials on a backend and store the results.
+
+    \b
+    Every trial is committed to the store as it ends. Ctrl-C once: finish the current
+    trial, then stop; twice, or SIGTERM: abandon it (it reruns on --resume).
+    Exit status: 0 every trial stored (results printed), 1 stopped by --fail-fast,
+    130 interrupted, 2 bad input (plan, store, backend, changed plan on --resume).
+    The last line is always "run: <RUN_ID>".
+    """
     settings_map = _settings(connect, log, profile, options)
     prepared = prepare(plan_path, accept_deviations)
     cls = load_backend(backend)
