@@ -22,7 +22,7 @@ from isoplan.backends.replay.markers import marker_segments
 from isoplan.backends.replay.record import build_record
 from isoplan.backends.replay.segment import Segment, Segmentation
 from isoplan.backends.replay.source import bag_topics, resolve_profile
-from isoplan.spec.errors import BackendUnavailable, TrialAborted
+from isoplan.spec.errors import BackendUnavailable, PlanError, TrialAborted
 from isoplan.spec.trial import Trial, TrialRecord
 
 
@@ -84,13 +84,16 @@ class ReplayBackend(Backend):
 
     def _schedule(self, *, required: bool) -> Sequence[Trial] | None:
         trials = self.options.settings.get("schedule")
+        if trials is None and self.options.plan is None:
+            if required:
+                raise BackendUnavailable("automatic segmentation needs the plan's schedule, and no plan was given")  # fmt: skip
+            return None
         if trials is None:
-            try:
-                from isoplan.spec.compiler import compile_plan
+            from isoplan.spec.compiler import compile_plan
 
-                compiled = compile_plan(self.options.plan)
-                trials = getattr(compiled, "trials", compiled)
-            except Exception as exc:
+            try:
+                trials = compile_plan(self.options.plan).trials
+            except PlanError as exc:
                 if required:
                     raise BackendUnavailable(f"automatic segmentation needs the plan's schedule: {exc}") from exc  # fmt: skip
                 return None
@@ -103,7 +106,7 @@ class ReplayBackend(Backend):
         """The record of ``trial`` from its segment; ``TrialAborted`` if the log lacks it."""
         seg = self.segments.get(trial.trial_id)
         if seg is None:
-            raise TrialAborted(f"trial {trial.trial_id} is not in the log {self.options.settings.get('log')}")  # fmt: skip
+            raise TrialAborted(f"trial {trial.trial_id} is not in the log {self.options.settings.get('log')} (it holds {len(self.segments)} trials)")  # fmt: skip
         if not isinstance(seg, Segment):
             raise TrialAborted(f"trial {trial.trial_id}: {seg}")
         return build_record(trial, seg, self.profile)
