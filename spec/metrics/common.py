@@ -31,7 +31,7 @@ BOOTSTRAP_RESAMPLES = 2000
 """Resamples of the percentile bootstrap."""
 BOOTSTRAP_SEED = 18646
 """Base seed of the bootstrap; each metric mixes in a CRC32 of its own key."""
-BOOTSTRAP_MAX_N = 1000
+BOOTSTRAP_MAX_N = 500
 """Above this many trials the bootstrap draws m = BOOTSTRAP_MAX_N out of n and rescales
 the spread by sqrt(m / n) (m-out-of-n bootstrap, valid for smooth statistics)."""
 FEW_TRIALS = 10

@@ -1,8 +1,8 @@
 """Vectorised planar geometry behind the clause results (ISO 18646-2 clauses 6–10).
 
 - :func:`closest_on_segments`: exact distance of many points to a set of segments
-  (chunked struct-of-arrays: one pass per segment over a chunk of points, so the
-  temporaries stay in cache; no (N, S) matrix);
+  (chunked: per segment a few passes over a cache-sized chunk of points, no (N, S)
+  matrix of the whole input);
 - :func:`solid_edges`: the boundary segments of facility solids (boxes and cylinders);
 - :func:`footprint_gap`: exact gap between the robot's rectangular footprint at many poses
   and one facility solid (0 when they overlap).
@@ -45,42 +45,46 @@ def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Clo
     if a.shape[0] == 0:
         raise MetricError("no segments to measure against")
     n = p.shape[0]
+    nseg = a.shape[0]
     best = np.empty(n)
     seg = np.empty(n, dtype=np.intp)
-    ax, ay = a[:, 0], a[:, 1]
-    ux, uy = b[:, 0] - ax, b[:, 1] - ay
-    ll = ux * ux + uy * uy
-    inv = np.divide(1.0, ll, out=np.zeros_like(ll), where=ll > 0)
-    px_all = np.ascontiguousarray(p[:, 0])
-    py_all = np.ascontiguousarray(p[:, 1])
-    nseg = a.shape[0]
+    # Each point as a complex number; per segment one complex multiply by the conjugate
+    # unit direction gives (along, across) in the segment's frame in a single pass.
+    z_all = np.empty(n, dtype=complex)
+    z_all.real, z_all.imag = p[:, 0], p[:, 1]
+    d = (b[:, 0] - a[:, 0]) + 1j * (b[:, 1] - a[:, 1])
+    length = np.abs(d)
+    turn = np.conj(np.where(length > 0, d / np.where(length > 0, length, 1.0), 1.0))
+    offset = (a[:, 0] + 1j * a[:, 1]) * turn
     size = min(max(1, CHUNK // max(1, nseg // 4)), n)  # keep the (segments, chunk) block small
-    dx, dy, u, ey = (np.empty(size) for _ in range(4))
+    w = np.empty(size, dtype=complex)
+    tmp = np.empty(size)
     block = np.empty((nseg, size))
     cols = np.arange(size)
     for lo in range(0, n, size):
-        px, py = px_all[lo : lo + size], py_all[lo : lo + size]
-        k = px.size
-        cdx, cdy, cu, cey = dx[:k], dy[:k], u[:k], ey[:k]
+        z = z_all[lo : lo + size]
+        k = z.size
+        cw, ct = w[:k], tmp[:k]
         for s in range(nseg):
+            np.multiply(z, turn[s], out=cw)
+            cw -= offset[s]
+            along = cw.real
+            np.clip(along, 0.0, length[s], out=ct)
+            along -= ct  # distance beyond the segment's ends, along it
             d2 = block[s, :k]
-            np.subtract(px, ax[s], out=cdx)
-            np.subtract(py, ay[s], out=cdy)
-            np.multiply(cdx, ux[s] * inv[s], out=cu)
-            cu += cdy * (uy[s] * inv[s])
-            np.clip(cu, 0.0, 1.0, out=cu)
-            np.multiply(cu, ux[s], out=d2)
-            np.subtract(cdx, d2, out=d2)
-            np.multiply(cu, uy[s], out=cey)
-            np.subtract(cdy, cey, out=cey)
-            d2 *= d2
-            cey *= cey
-            d2 += cey
+            np.multiply(along, along, out=d2)
+            across = cw.imag
+            np.multiply(across, across, out=ct)
+            d2 += ct
         win = block[:, :k].argmin(axis=0)
         seg[lo : lo + k] = win
         best[lo : lo + k] = block[win, cols[:k]]
     # the parameter on the winning segment, in one vectorised pass
-    par = ((px_all - ax[seg]) * ux[seg] + (py_all - ay[seg]) * uy[seg]) * inv[seg]
+    ax, ay = a[:, 0], a[:, 1]
+    ux, uy = b[:, 0] - ax, b[:, 1] - ay
+    ll = ux * ux + uy * uy
+    inv = np.divide(1.0, ll, out=np.zeros_like(ll), where=ll > 0)
+    par = ((p[:, 0] - ax[seg]) * ux[seg] + (p[:, 1] - ay[seg]) * uy[seg]) * inv[seg]
     np.clip(par, 0.0, 1.0, out=par)
     dist = np.sqrt(best, out=best)
     return Closest(dist, seg, par)
