@@ -33,13 +33,14 @@ pytestmark = pytest.mark.skipif(not CHROMIUM.exists(), reason="needs Debian's ch
 
 
 def screenshot(page: Path, png: Path, profile: Path, size: str = "1200,14000") -> list[str]:
-    """Render ``page`` into ``png``; return the console messages Chromium logged."""
+    """Render ``page`` at half scale into ``png``; return the console messages logged."""
     proc = subprocess.run(
         [
             str(CHROMIUM),
             *FLAGS,
             f"--user-data-dir={profile}",
             f"--window-size={size}",
+            "--force-device-scale-factor=0.5",
             f"--screenshot={png}",
             page.resolve().as_uri(),
         ],  # fmt: skip
@@ -77,7 +78,7 @@ def test_report_renders_without_console_errors(tmp_path: Path) -> None:
     assert messages == []
     with Image.open(png) as im:
         grey = np.asarray(im.convert("L"))
-    assert grey.shape == (14000, 1200)
+    assert grey.shape == (7000, 600)
     # a long page of tables and plots: far from blank, with ink down to the clause 10 plots
     assert np.unique(grey).size > 50
-    assert grey[9000:12000].min() < 100
+    assert grey[4500:6000].min() < 100

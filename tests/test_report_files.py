@@ -72,7 +72,9 @@ def test_junit_one_case_per_configuration(written: tuple[Path, Path, str]) -> No
     cases = {(c.get("classname"), c.get("name")): c for c in root.iter("testcase")}
     report = load_report(str(written[0] / "report.json"), "unused.db")
     expected = {(f"isoplan.{s.clause}", k.key) for s in report.clauses for k in s.configurations}
-    assert set(cases) == expected
+    # plus the clause-level result of clause 9 (narrowest width passed, over all widths)
+    assert set(cases) == expected | {("isoplan.narrow_passage", "all")}
+    assert cases[("isoplan.narrow_passage", "all")].find("failure") is None
     # the synthetic robot meets A_p < 20 mm, R_p < 15 mm and detection_rate >= 90 %
     assert root.get("failures") == "0"
     assert cases[("isoplan.pose", "straight/none")].find("failure") is None
@@ -82,13 +84,26 @@ def test_junit_fails_a_missed_threshold(written: tuple[Path, Path, str]) -> None
     report = load_report(str(written[0] / "report.json"), "unused.db")
     doc = report.to_json()
     doc["plan"]["tests"]["pose"]["accept"] = {"position_accuracy": "< 0.1 mm"}
-    pose = next(c for c in doc["clauses"] if c["clause"] == "pose")
-    pose["acceptance"] = [vars(a) for a in acceptance_of(doc["plan"], "pose")]
+    doc["plan"]["tests"]["narrow_passage"]["accept"] = {"narrowest_width_passed": "< 800 mm"}
+    for section in doc["clauses"]:
+        section["acceptance"] = [vars(a) for a in acceptance_of(doc["plan"], section["clause"])]
     root = ET.fromstring(junit_xml(ReportData.from_json(doc)))
-    failures = [f for c in root.iter("testcase") for f in c.findall("failure")]
-    assert len(failures) == 2  # both pose configurations
-    assert "A_p" in failures[0].get("message", "") and "< 0.1 mm" in failures[0].get("message", "")
-    assert root.get("failures") == "2"
+    failed = {
+        (c.get("classname"), c.get("name")): c.find("failure")
+        for c in root.iter("testcase")
+        if c.find("failure") is not None
+    }
+    assert set(failed) == {
+        ("isoplan.pose", "straight/none"),
+        ("isoplan.pose", "rectangular/none"),
+        ("isoplan.narrow_passage", "all"),
+    }
+    message = failed[("isoplan.pose", "straight/none")].get("message", "")
+    assert "A_p" in message and "< 0.1 mm" in message
+    assert "narrowest_width_passed = 0.92 m" in failed[("isoplan.narrow_passage", "all")].get(
+        "message", ""
+    )
+    assert root.get("failures") == "3"
 
 
 def test_acceptance_limits_are_parsed_to_si() -> None:

@@ -43,6 +43,7 @@ PLAN: dict[str, Any] = {
     "tests": {
         "pose": {"trials": 10, "accept": {"A_p": "< 20 mm", "R_p": "< 15 mm"}},
         "obstacle_detection": {"accept": {"detection_rate": ">= 90 %"}},
+        "narrow_passage": {"accept": {"narrowest_width_passed": "<= 1000 mm"}},
         "mapping": {"length_unit": {"value": 1.5, "reason": "robot length"}},
     },
     "diff": {"thresholds": {"A_p": "2 mm"}},

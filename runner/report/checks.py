@@ -28,10 +28,38 @@ class Check:
     message: str
 
 
+def checked_configurations(section: ClauseSection) -> list[str]:
+    """The test configurations of a clause, then any clause-level result group (e.g. the
+    clause-9 ``narrowest_width_passed`` of configuration ``all``), in order."""
+    keys = [k.key for k in section.configurations]
+    for m in section.metrics:
+        base = base_configuration(m.configuration)
+        if base not in keys:
+            keys.append(base)
+    return keys
+
+
+def check_section(section: ClauseSection) -> list[Check]:
+    """Every acceptance check of a clause."""
+    return [c for key in checked_configurations(section) for c in check_configuration(section, key)]
+
+
 def check_configuration(section: ClauseSection, configuration: str) -> list[Check]:
-    """Every declared threshold of the clause, applied to one configuration's metrics."""
+    """Every declared threshold of the clause that applies to one configuration's metrics.
+
+    A threshold on a clause-level result (one computed only outside the test
+    configurations, like ``narrowest_width_passed``) applies to that result group only;
+    every other threshold applies to each test configuration, and fails there when its
+    metric was not computed (no eligible trial, or a name no clause module produces).
+    """
+    trial_keys = {k.key for k in section.configurations}
+    clause_level = {
+        m.name for m in section.metrics if base_configuration(m.configuration) not in trial_keys
+    } - {m.name for m in section.metrics if base_configuration(m.configuration) in trial_keys}
     checks = []
     for acc in section.acceptance:
+        if (canonical(acc.metric) in clause_level) == (configuration in trial_keys):
+            continue
         rows = tuple(
             m
             for m in section.metrics

@@ -15,7 +15,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from html import escape
 from typing import Any
 
-from isoplan.runner.report.checks import Check, check_configuration
+from isoplan.runner.report.checks import Check, check_section
 from isoplan.runner.report.data import ClauseSection, MetricRow, ReportData
 from isoplan.runner.report.plan_units import unit_at, with_unit
 from isoplan.runner.report.plots import render_svg
@@ -97,9 +97,7 @@ def _contents(report: ReportData) -> str:
 
 def _summary(report: ReportData) -> str:
     outcomes = Counter(t.outcome for t in report.trials)
-    checks = [
-        c for s in report.clauses for k in s.configurations for c in check_configuration(s, k.key)
-    ]
+    checks = [c for s in report.clauses for c in check_section(s)]
     failed = sum(not c.passed for c in checks)
     levels = Counter(f.level for f in report.findings)
     verdict = (
@@ -385,7 +383,7 @@ def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
         f"<th>L_U</th><th>Trials</th><th>Eligible</th></tr>{configs}</table>",
         "<h3>Results</h3>",
         _results(section.metrics),
-        _checks([c for k in section.configurations for c in check_configuration(section, k.key)]),
+        _checks(check_section(section)),
     ]
     if section.figures:
         out.append("<h3>Plots</h3>")

@@ -1,5 +1,8 @@
 """junit.xml: one test case per test configuration, failing on a missed acceptance threshold.
 
+Clause-level results (e.g. clause 9's ``narrowest_width_passed`` of configuration ``all``)
+get a test case of their own after the configurations.
+
 Layout (the JUnit XML that CI systems read): ``<testsuites>`` of one ``<testsuite>`` per
 clause of ISO 18646-2; per configuration a ``<testcase classname="isoplan.<clause>"
 name="<configuration>">`` with a ``<failure>`` per threshold of ``tests.<clause>.accept``
@@ -11,7 +14,11 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 
-from isoplan.runner.report.checks import base_configuration, check_configuration
+from isoplan.runner.report.checks import (
+    base_configuration,
+    check_configuration,
+    checked_configurations,
+)
 from isoplan.runner.report.data import ReportData
 
 
@@ -28,18 +35,20 @@ def junit_xml(report: ReportData) -> str:
             hostname=report.provenance.host,
         )
         props = ET.SubElement(suite, "properties")
-        for key, value in (
+        for prop, value in (
             ("plan_hash", report.provenance.plan_hash),
             ("firmware", report.provenance.firmware),
             ("backend", report.provenance.backend),
         ):
-            ET.SubElement(props, "property", name=key, value=value)
+            ET.SubElement(props, "property", name=prop, value=value)
         n_fail = n_skip = 0
-        for config in section.configurations:
-            case = ET.SubElement(
-                suite, "testcase", classname=f"isoplan.{section.clause}", name=config.key
-            )
-            checks = check_configuration(section, config.key)
+        counts = {k.key: (k.trials, k.eligible) for k in section.configurations}
+        whole_clause = (sum(t for t, _ in counts.values()), sum(e for _, e in counts.values()))
+        keys = checked_configurations(section)
+        for key in keys:
+            case = ET.SubElement(suite, "testcase", classname=f"isoplan.{section.clause}", name=key)
+            checks = check_configuration(section, key)
+            trials, eligible = counts.get(key, whole_clause)
             for check in checks:
                 if not check.passed:
                     ET.SubElement(
@@ -47,18 +56,18 @@ def junit_xml(report: ReportData) -> str:
                     ).text = f"{check.acceptance.metric} {check.acceptance.text}"
             if any(not c.passed for c in checks):
                 n_fail += 1
-            elif config.eligible == 0:
+            elif eligible == 0:
                 ET.SubElement(case, "skipped", message="no eligible trial")
                 n_skip += 1
-            lines = [f"trials: {config.trials}, eligible: {config.eligible}"]
+            lines = [f"trials: {trials}, eligible: {eligible}"]
             lines += [
                 f"{m.configuration} {m.name} = {m.value} {m.unit} (n={m.n}, "
                 f"95% CI [{m.ci_low}, {m.ci_high}])"
                 for m in section.metrics
-                if base_configuration(m.configuration) == config.key
+                if base_configuration(m.configuration) == key
             ]
             ET.SubElement(case, "system-out").text = "\n".join(lines)
-        count = len(section.configurations)
+        count = len(keys)
         suite.set("tests", str(count))
         suite.set("failures", str(n_fail))
         suite.set("errors", "0")
