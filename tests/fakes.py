@@ -11,7 +11,8 @@ attempt (after the list runs out, ``ok``):
 - ``abort``: raises ``TrialAborted``; ``protocol``: raises ``BackendProtocolError``;
 - ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4 should);
 - ``flat``: ok, but records a 20 % battery (clause 4.1 shall: not fully charged);
-- ``crash``: the process exits at once (a worker dying).
+- ``crash``: the process exits at once (a worker dying); ``block``: hangs with the
+  deadline signal blocked (a stuck native call: only a worker kill ends it).
 
 ``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial;
 ``settings["state_dir"]`` counts attempts in files, so a replaced worker process goes on.
@@ -198,6 +199,11 @@ class FakeBackend(Backend):
             time.sleep(deadline + 5.0)
         if action == "crash":
             os._exit(3)
+        if action == "block":  # a native call that ignores the runner's deadline signal
+            import signal
+
+            signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            time.sleep(deadline + 30.0)
         record = fake_record(trial)
         if action == "stuck":
             record.termination = "time_limit"

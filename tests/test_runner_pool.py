@@ -60,3 +60,18 @@ def test_a_dying_worker_is_replaced_and_its_trial_retried(tmp_path: Path) -> Non
     assert rows[4].outcome == "infrastructure_error" and "worker process died" in rows[4].reason
     assert [a["outcome"] for a in store.attempts(rid, rows[1].trial_id)] == ["infrastructure_error", "completed"]  # fmt: skip
     assert sum(r.outcome == "completed" for r in rows) == 5
+
+
+def test_a_worker_stuck_past_its_deadline_is_killed(tmp_path: Path, monkeypatch) -> None:
+    from fakes import make_trial
+    from isoplan.runner import pool
+
+    monkeypatch.setattr(pool, "HARD_KILL_SLACK", 0.5)
+    trials = [make_trial(0, time_limit=0.2), make_trial(1, time_limit=0.2)]
+    factory = BackendFactory("fakes:FakeBackend", BackendOptions(plan=None, settings={"script": {"order:0": ["block"] * 2}, "state_dir": str(tmp_path)}))  # fmt: skip
+    store = Store(tmp_path / "s.db")
+    rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
+    run_schedule(store, rid, factory, RunSettings(jobs=2, retries=1, deadline_grace=0.1), evaluator=lambda pairs: [])  # fmt: skip
+    rows = store.trials(rid)
+    assert rows[0].outcome == "infrastructure_error" and "stopped answering" in rows[0].reason
+    assert rows[0].attempts == 2 and rows[1].outcome == "failed_by_robot"  # 5 s > 0.2 s limit
