@@ -22,10 +22,13 @@ CLEARANCE = 0.30  # m, gap kept in front of an obstacle
 
 @dataclass
 class State:
+    """LiveState's fields, without its own measurements (sim-robot adds the noise)."""
+
     t: float
-    pose: Pose2
-    estimated: Pose2
-    velocity: tuple[float, float, float]
+    true_pose: Pose2
+    estimated_pose: Pose2
+    linear_velocity: float
+    angular_velocity: float
     contacts: tuple[str, ...] = ()
 
 
@@ -101,7 +104,7 @@ class KinematicRobot:
                     err = _wrap(gth - self.th)
                     self.th = _wrap(self.th + max(-TURN * dt, min(TURN * dt, err)))
         pose = (self.x, self.y, self.th)
-        return State(self.t, pose, pose, (self.v, 0.0, 0.0), contacts)
+        return State(self.t, pose, pose, self.v, 0.0, contacts)
 
     def occupancy_map(self) -> OccupancyGrid | None:
         if self.trial.clause != "mapping":
@@ -149,8 +152,8 @@ def test_emulator_reaches_a_stop_goal() -> None:
     robot.set_goal(trial.command_poses[0], True)
     for _ in range(500):
         state = robot.step(0.01)
-    assert state.pose[0] == pytest_approx(2.0)
-    assert state.velocity[0] == 0.0
+    assert state.true_pose[0] == pytest_approx(2.0)
+    assert state.linear_velocity == 0.0
 
 
 def test_emulator_stops_before_an_obstacle() -> None:
@@ -161,7 +164,11 @@ def test_emulator_stops_before_an_obstacle() -> None:
     robot.set_goal(trial.command_poses[0], True)
     for _ in range(500):
         state = robot.step(0.01)
-    assert 1.5 - 0.1 - 0.3 - CLEARANCE - 0.01 <= state.pose[0] <= 1.5 - 0.1 - 0.3 - CLEARANCE + 0.01
+    assert (
+        1.5 - 0.1 - 0.3 - CLEARANCE - 0.01
+        <= state.true_pose[0]
+        <= 1.5 - 0.1 - 0.3 - CLEARANCE + 0.01
+    )
 
 
 def pytest_approx(v: float):  # noqa: ANN201 - tiny alias to keep imports light

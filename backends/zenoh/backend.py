@@ -37,9 +37,10 @@ from typing import Any, ClassVar
 import numpy as np
 from isoplan.backends import rosio
 from isoplan.backends.base import Backend, BackendOptions, Capability
-from isoplan.spec.errors import TrialAborted
+from isoplan.spec.errors import Issue, PlanError, TrialAborted
 from isoplan.spec.lab_profile import LabProfile, load_lab_profile
 from isoplan.spec.trial import Event, OccupancyGrid, Pose2, Trial, TrialRecord
+from pydantic import ValidationError
 
 from .frames import Planar
 from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
@@ -50,24 +51,61 @@ from .streams import EventStream, LatestStream, PoseStream
 
 POLL = 0.01
 """s between two checks of the trial loop (wall clock)."""
+HEAVY_EVERY = 0.05
+"""s (wall clock) between two standstill evaluations of the trial loop."""
+GOAL_MATCH_WAIT = 3.0
+"""s to wait for the robot's goal subscriber before a goal is published."""
 ARRIVAL_MARGIN = 0.1
 """s of trial clock recorded beyond standstill + averaging time, so the average is complete."""
 
 
+PROFILE_OVERRIDES = ("convention", "namespace", "domain_id", "ros_distro", "frame_id", "return")
+"""Lab-profile keys that may also be given as backend settings (``-o convention=rmw_zenoh``)."""
+
+
 def resolve_profile(options: BackendOptions) -> LabProfile:
     """The lab profile: ``settings['profile']`` (a YAML path or a LabProfile), else the plan's
-    ``zenoh:`` section, else the defaults (spec/lab_profile.py)."""
+    ``zenoh:`` section, else the defaults (spec/lab_profile.py); then the settings named in
+    ``PROFILE_OVERRIDES`` on top. Raises ``PlanError`` for a bad file or value."""
     given = options.settings.get("profile")
-    if isinstance(given, LabProfile):
-        return given
-    if given:
-        return load_lab_profile(str(given))
     section = getattr(options.plan, "zenoh", None) if options.plan is not None else None
-    if isinstance(section, LabProfile):
-        return section
-    if isinstance(section, Mapping):
-        return LabProfile.model_validate(section)
-    return LabProfile()
+    if isinstance(given, LabProfile):
+        profile = given
+    elif given:
+        profile = load_lab_profile(str(given))
+    elif isinstance(section, LabProfile):
+        profile = section
+    elif isinstance(section, Mapping):
+        profile = LabProfile.model_validate(section)
+    else:
+        profile = LabProfile()
+    update = {k: options.settings[k] for k in PROFILE_OVERRIDES if k in options.settings}
+    if not update:
+        return profile
+    data = profile.model_dump(by_alias=True)
+    data.update(update)
+    try:
+        return LabProfile.model_validate(data)
+    except ValidationError as exc:
+        raise PlanError(
+            [Issue(e["msg"], field=".".join(str(p) for p in e["loc"])) for e in exc.errors()]
+        ) from exc
+
+
+def _warm_up() -> None:
+    """Build rosbags' decoders and import the standstill detector before the first trial,
+    so that the first samples are not queued behind one-off work (1 kHz motion capture)."""
+    from isoplan.spec.standstill import standstill_intervals
+
+    for msg in (
+        rosio.pose_stamped(1, 0.0, 0.0, 0.0, "map"),
+        rosio.odometry(1, 0.0, 0.0, 0.0),
+        rosio.string_msg("{}"),
+        *(sensor.build(1.0, 1) for sensor in SENSORS),
+    ):
+        rosio.deserialize(rosio.serialize(msg), msg.__msgtype__)
+    t = np.linspace(0.0, 1.0, 11)
+    standstill_intervals(np.column_stack([t, t * 0, t * 0, t * 0]), 0.01, 0.5)
 
 
 class ZenohBackend(Backend):
@@ -141,6 +179,7 @@ class ZenohBackend(Backend):
         self._goal_pub = self._session.declare_publisher(
             self.keys.publish_key(topics.goal, rosio.POSE_STAMPED)
         )
+        _warm_up()
 
     def _subscribe(self, stream: Any) -> Any:
         stream.key = self.keys.subscribe_key(stream.topic, stream.msgtype)
@@ -164,7 +203,20 @@ class ZenohBackend(Backend):
     # --- wire -------------------------------------------------------------------------
 
     def _send_goal(self, pose_F: Pose2) -> None:
-        """Publish one goal (given in F) in the robot's map frame (``map_from_facility``)."""
+        """Publish one goal (given in F) in the robot's map frame (``map_from_facility``).
+
+        Waits up to ``GOAL_MATCH_WAIT`` s for the robot's goal subscriber to be known to the
+        session, so a goal is never published into the void; raises ``TrialAborted`` if
+        the robot has no subscriber on the goal key.
+        """
+        end = time.monotonic() + GOAL_MATCH_WAIT
+        while not self._goal_pub.matching_status.matching:
+            if time.monotonic() > end:
+                raise TrialAborted(
+                    f"nobody subscribes to the goal key {self._goal_pub.key_expr} "
+                    f"({self.profile.topics.goal}): is the robot's navigation running?"
+                )
+            time.sleep(POLL)
         x, y, th = self.X_MF.apply(pose_F)
         raw = rosio.serialize(rosio.pose_stamped(0, x, y, th, self.profile.frame_id))
         attachment = self._goal_attacher.next(time.time_ns()) if self.keys.attached else None
@@ -231,7 +283,6 @@ class _TrialRun:
         self.t0_ns: int | None = None
         self.world: str | None = None
         self.map_before: Any = None
-        self.still_since: float | None = None
 
     # checks --------------------------------------------------------------------------
 
@@ -273,29 +324,52 @@ class _TrialRun:
     def _sleep(self) -> None:
         time.sleep(POLL)
 
-    def _speed(self) -> float | None:
-        """Speed (m/s) over the newest ``SPEED_WINDOW`` s of ground truth (spec.standstill)."""
-        from isoplan.spec.standstill import SPEED_WINDOW
-
+    def _window_F(self, seconds: float, since_ns: int) -> np.ndarray:
+        """(N, 4) ground truth ``t_abs_s, x, y, theta`` in F over the newest ``seconds``."""
         latest = self.b.ground_truth.latest()
         if latest is None:
-            return None
-        win = self.b.ground_truth.window(latest[0] - int(SPEED_WINDOW * 1e9))
-        if win.shape[0] < 2 or win[-1, 0] - win[0, 0] < 0.8 * SPEED_WINDOW:
-            return None
-        return float(
-            np.hypot(win[-1, 1] - win[0, 1], win[-1, 2] - win[0, 2]) / (win[-1, 0] - win[0, 0])
-        )
+            return np.empty((0, 4))
+        win = self.b.ground_truth.window(max(since_ns, latest[0] - int(seconds * 1e9)))
+        if win.shape[0]:
+            win[:, 1:4] = self.b.X_FG.apply_array(win[:, 1:4])
+        return win
 
-    def _update_still(self, t: float) -> float:
-        """Seconds the robot has been at standstill (0 when moving)."""
-        speed = self._speed()
-        if speed is None or speed >= self.still_speed:
-            self.still_since = None
-            return 0.0
-        if self.still_since is None:
-            self.still_since = t
-        return t - self.still_since
+    def _at_rest(self, target: Pose2, tolerance: float, since_ns: int) -> float | None:
+        """Start (abs s) of a standstill at ``target`` complete enough for its attained pose.
+
+        Uses ``spec.standstill.standstill_intervals``, the detector of the attained poses
+        (ISO 18646-2 clause 5 [default]): an interval of at least ``standstill_time`` whose
+        mean position is within ``tolerance`` of the target, followed by ``averaging_time``.
+        """
+        from isoplan.spec.standstill import standstill_intervals
+
+        win = self._window_F(self.hold + self.average + 2.0, since_ns)
+        if win.shape[0] < 3:
+            return None
+        t_end = win[-1, 0]
+        for a, b in standstill_intervals(win, self.still_speed, self.hold)[::-1]:
+            if a + self.hold + self.average + ARRIVAL_MARGIN > t_end:
+                continue
+            sel = (win[:, 0] >= a) & (win[:, 0] <= b)
+            x, y = win[sel, 1].mean(), win[sel, 2].mean()
+            if math.hypot(x - target[0], y - target[1]) <= tolerance:
+                return float(a)
+        return None
+
+    def _stalled_for(self, seconds: float, since_ns: int) -> float | None:
+        """Start (abs s) of the last ``seconds`` if the robot made no progress during them:
+        the mean positions of their first and last ``SPEED_WINDOW`` s are closer than
+        ``standstill_speed * seconds`` (robust to measurement noise)."""
+        from isoplan.spec.standstill import SPEED_WINDOW
+
+        win = self._window_F(seconds, since_ns)
+        if win.shape[0] < 4 or win[-1, 0] - win[0, 0] < seconds - 2 * POLL:
+            return None
+        head = win[win[:, 0] <= win[0, 0] + SPEED_WINDOW, 1:3].mean(axis=0)
+        tail = win[win[:, 0] >= win[-1, 0] - SPEED_WINDOW, 1:3].mean(axis=0)
+        if math.hypot(*(tail - head)) < self.still_speed * seconds:
+            return float(win[0, 0])
+        return None
 
     # link and start --------------------------------------------------------------------
 
@@ -346,18 +420,15 @@ class _TrialRun:
         if self.profile.return_mode == "drive":
             self.b._send_goal(start)
             begin = self._now_abs()
+            since = self.b.ground_truth.latest()[0]
             limit = self.profile.timeouts.goal
             while self._now_abs() - begin < limit:
                 self._check()
-                t = self._now_abs()
-                still = self._update_still(t)
-                if still >= self.hold and self._distance_to(start) <= tol:
-                    self.still_since = None
+                if self._distance_to(start) <= tol and self._stalled_for(self.hold, since):
                     return
-                if still >= self.profile.timeouts.stall:
+                if self._stalled_for(self.profile.timeouts.stall, since):
                     break
                 self._sleep()
-            self.still_since = None
         self._operator(
             f"place the robot at P0 ({start[0]:.3f} m, {start[1]:.3f} m, {start[2]:.1f} deg) "
             f"with load {self.trial.load!r}; it is {self._distance_to(start):.3f} m away"
@@ -372,6 +443,9 @@ class _TrialRun:
             f"trial {self.trial.trial_id}: robot not at P0 after the operator's confirmation: "
             f"{self._distance_to(start):.3f} m away > start_tolerance {tol} m"
         )
+
+    def _trial_t(self, t_abs: float) -> float:
+        return round(t_abs - self.t0_ns / 1e9, 6)
 
     def _now_abs(self) -> float:
         latest = self.b.ground_truth.latest()
@@ -408,8 +482,10 @@ class _TrialRun:
         for i, goal in enumerate(goals):
             self.b._send_goal(goal)
             sent = self._now()
+            sent_ns = self.b.ground_truth.latest()[0]
             stop = trial.stops[i] or i == len(goals) - 1
-            self.still_since = None
+            settle = self.hold + self.average + 2.0
+            next_heavy = 0.0
             while True:
                 self._check()
                 t = self._now()
@@ -426,13 +502,19 @@ class _TrialRun:
                         break
                     self._sleep()
                     continue
-                still = self._update_still(t)
-                if still > 0 and d <= trial.goal_tolerance:
-                    if still >= self.hold + self.average + ARRIVAL_MARGIN:
-                        self.events.append(Event(self.still_since, "goal_reached", str(i)))
-                        break
-                elif still >= timeouts.stall:
-                    self.events.append(Event(self.still_since, "stopped", str(i)))
+                if time.monotonic() < next_heavy:
+                    self._sleep()
+                    continue
+                next_heavy = time.monotonic() + HEAVY_EVERY
+                rest = self._at_rest(goal, trial.goal_tolerance, sent_ns)
+                if rest is None and d <= trial.goal_tolerance:
+                    rest = self._stalled_for(settle, sent_ns)  # noisy mocap: no clean interval
+                if rest is not None:
+                    self.events.append(Event(self._trial_t(rest), "goal_reached", str(i)))
+                    break
+                stalled = self._stalled_for(timeouts.stall, sent_ns)
+                if stalled is not None and d > trial.goal_tolerance:
+                    self.events.append(Event(self._trial_t(stalled), "stopped", str(i)))
                     return "stopped"
                 self._sleep()
         return "goal_reached"

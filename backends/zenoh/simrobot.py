@@ -119,6 +119,7 @@ class SimRobotServer:
         self._mocap_silent_until = 0.0
         self._malformed: set[str] = set()
         self._touching: set[str] = set()
+        self._model_t0 = 0.0
         self.sim_t = 0.0
         self.epoch_ns = time.time_ns()
         self.goals_received = 0
@@ -191,6 +192,7 @@ class SimRobotServer:
             return
         with self._lock:
             self._model, self._trial = model, trial
+            self._model_t0 = self.sim_t
             self._touching = set()
             self.trials_received += 1
         query.reply(query.key_expr, f"sim-robot: world of trial {trial.trial_id} ready".encode())
@@ -264,24 +266,45 @@ class SimRobotServer:
                 wall0, sim0 = time.monotonic(), self.sim_t
 
     def _publish_state(self, state: Any, stamp: int, step: int) -> None:
+        """Publish one step: ground truth, odometry, new contacts.
+
+        A model that measures itself (LiveState ``measurements``: the plan's motion-capture
+        rate and noise) is published sample by sample, stamped on the model's clock; any
+        other model's true pose gets this server's noise once per step.
+        """
         s = self.settings
-        x, y, th = _xyt(state.pose)
-        if time.monotonic() >= self._mocap_silent_until:
+        samples = getattr(state, "measurements", None)
+        if samples is None:
+            x, y, th = _xyt(state.true_pose)
             nx, ny = self._rng.normal(0.0, s.noise_m, 2) if s.noise_m > 0 else (0.0, 0.0)
             nth = self._rng.normal(0.0, s.noise_deg) if s.noise_deg > 0 else 0.0
-            gx, gy, gth = self.X_GF.apply((x + nx, y + ny, th + nth))
-            raw = rosio.serialize(rosio.pose_stamped(stamp, gx, gy, gth, "mocap"))
-            self._put("ground_truth", raw, stamp)
-        if "odom" in self._pubs and step % s.odom_every == 0:
-            ex, ey, eth = _xyt(getattr(state, "estimated", state.pose))
-            vx, vy, wz = (float(v) for v in getattr(state, "velocity", (0.0, 0.0, 0.0)))
-            raw = rosio.serialize(rosio.odometry(stamp, ex, ey, eth, vx=vx, vy=vy, wz_deg=wz))
-            self._put("odom", raw, stamp)
+            measured = [(stamp, x + nx, y + ny, th + nth)]
+        else:
+            measured = [(self._model_stamp(t), x, y, th) for t, x, y, th in samples]
+        if time.monotonic() >= self._mocap_silent_until:
+            for t_ns, x, y, th in measured:
+                gx, gy, gth = self.X_GF.apply((x, y, th))
+                raw = rosio.serialize(rosio.pose_stamped(t_ns, gx, gy, gth, "mocap"))
+                self._put("ground_truth", raw, t_ns)
+        if "odom" in self._pubs:
+            odometry = getattr(state, "odometry", None)
+            if odometry is None:
+                odometry = [(None, *state.estimated_pose)] if step % s.odom_every == 0 else []
+            v = float(getattr(state, "linear_velocity", 0.0))
+            wz = math.degrees(float(getattr(state, "angular_velocity", 0.0)))
+            for t, x, y, th in odometry:
+                t_ns = stamp if t is None else self._model_stamp(t)
+                raw = rosio.serialize(rosio.odometry(t_ns, x, y, th, vx=v, wz_deg=wz))
+                self._put("odom", raw, t_ns)
         touching = {str(c) for c in getattr(state, "contacts", ()) or ()}
         new, self._touching = touching - self._touching, touching
         for contact in sorted(new):
             text = json.dumps({"stamp_ns": stamp, "kind": "contact", "detail": str(contact)})
             self._events.put(rosio.serialize(rosio.string_msg(text)))
+
+    def _model_stamp(self, t: float) -> int:
+        """Stamp (ns) of the model's time ``t`` (its clock starts when its world is built)."""
+        return self.epoch_ns + int(round((self._model_t0 + float(t)) * 1e9))
 
     def _publish_slow(self, model: RobotModel, stamp: int) -> None:
         grid = model.occupancy_map()

@@ -10,7 +10,6 @@ measurement is a time series of one system).
 
 from __future__ import annotations
 
-import bisect
 import threading
 import time
 from collections.abc import Callable
@@ -74,25 +73,39 @@ class _Base:
 
 
 class PoseStream(_Base):
-    """``PoseStamped`` or ``Odometry`` samples: stamp, receive time and planar pose."""
+    """``PoseStamped`` or ``Odometry`` samples: stamp, receive time and planar pose.
+
+    Kept in growing numpy buffers so that the trial loop's windows are cheap copies and the
+    callback thread (1 kHz motion capture) is never starved by the main thread.
+    """
 
     def __init__(self, topic: str, key: str, msgtype: str, attached: bool) -> None:
         super().__init__(topic, key, msgtype, attached)
         self._decode: Callable[[Any], tuple[int, float, float, float]] = (
             rosio.decode_odometry if msgtype == rosio.ODOMETRY else rosio.decode_pose
         )
-        self.stamps: list[int] = []
-        self.rows: list[tuple[int, float, float, float]] = []
+        self._alloc(4096)
         self.out_of_order = 0
+
+    def _alloc(self, capacity: int) -> None:
+        self._stamps = np.zeros(capacity, dtype=np.int64)
+        self._rows = np.zeros((capacity, 4))
+        """``recv_ns, x, y, theta_deg`` per sample."""
+        self.n = 0
 
     def _take(self, msg: Any, recv_ns: int) -> None:
         stamp, x, y, th = self._decode(msg)
         with self.lock:
-            if self.stamps and stamp <= self.stamps[-1]:
+            n = self.n
+            if n and stamp <= self._stamps[n - 1]:
                 self.out_of_order += 1
                 return
-            self.stamps.append(stamp)
-            self.rows.append((recv_ns, x, y, th))
+            if n == self._stamps.size:
+                self._stamps = np.concatenate([self._stamps, np.zeros_like(self._stamps)])
+                self._rows = np.concatenate([self._rows, np.zeros_like(self._rows)])
+            self._stamps[n] = stamp
+            self._rows[n] = (recv_ns, x, y, th)
+            self.n = n + 1
 
     def clear(self, *, forget_link: bool = False) -> None:
         """Forget the buffered samples (a new trial starts); counters restart too.
@@ -103,36 +116,30 @@ class PoseStream(_Base):
         with self.lock:
             if forget_link:
                 self.last_receive_ns = None
-            self.stamps, self.rows = [], []
+            self.n = 0
             self.out_of_order = 0
             self.lost = 0
 
     def latest(self) -> tuple[int, float, float, float] | None:
         """``(stamp_ns, x, y, theta_deg)`` of the newest sample, or None."""
         with self.lock:
-            if not self.stamps:
+            if not self.n:
                 return None
-            _, x, y, th = self.rows[-1]
-            return self.stamps[-1], x, y, th
+            _, x, y, th = self._rows[self.n - 1]
+            return int(self._stamps[self.n - 1]), float(x), float(y), float(th)
+
+    def since(self, since_ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps_ns int64, rows (N, 4) ``recv_ns, x, y, theta``) from ``since_ns`` on (copies)."""
+        with self.lock:
+            i = int(np.searchsorted(self._stamps[: self.n], since_ns, side="left"))
+            return self._stamps[i : self.n].copy(), self._rows[i : self.n].copy()
 
     def window(self, since_ns: int) -> np.ndarray:
         """(N, 4) ``stamp_s, x, y, theta`` of the samples stamped at or after ``since_ns``."""
-        with self.lock:
-            i = bisect.bisect_left(self.stamps, since_ns)
-            stamps, rows = self.stamps[i:], self.rows[i:]
-        if not stamps:
-            return np.empty((0, 4))
-        out = np.empty((len(stamps), 4))
-        out[:, 0] = np.asarray(stamps, dtype=np.int64) / 1e9
-        out[:, 1:] = np.asarray(rows)[:, 1:]
+        stamps, rows = self.since(since_ns)
+        out = rows
+        out[:, 0] = stamps / 1e9
         return out
-
-    def since(self, since_ns: int) -> tuple[np.ndarray, np.ndarray]:
-        """(stamps_ns int64, rows (N, 4) ``recv_ns, x, y, theta``) from ``since_ns`` on."""
-        with self.lock:
-            i = bisect.bisect_left(self.stamps, since_ns)
-            stamps, rows = self.stamps[i:], self.rows[i:]
-        return np.asarray(stamps, dtype=np.int64), np.asarray(rows, dtype=float).reshape(-1, 4)
 
 
 class LatestStream(_Base):

@@ -11,8 +11,11 @@ See docs/zenoh.md (topics, the emulated operator channel ``isoplan/trial``, faul
 from __future__ import annotations
 
 import importlib
+import math
+import os
 import signal
 import threading
+import time
 from typing import Any
 
 import click
@@ -117,11 +120,18 @@ def command(
     )
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
+    end = time.monotonic() + duration if duration is not None else math.inf
     try:
-        done.wait(duration)
+        # short waits: a signal may land on one of zenoh's threads, and only a main thread
+        # that wakes up runs the Python handler
+        while not done.wait(0.2) and time.monotonic() < end:
+            pass
     except KeyboardInterrupt:
         pass
     finally:
+        watchdog = threading.Timer(5.0, os._exit, (1,))  # never hang on shutdown
+        watchdog.daemon = True
+        watchdog.start()
         server.stop()
     return 0
 

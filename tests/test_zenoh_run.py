@@ -1,0 +1,97 @@
+"""CI end to end: ``isoplan run --backend zenoh`` against ``isoplan sim-robot`` (the drake
+LiveRobot) through a router-mode session on 127.0.0.1, in both key conventions, for a small
+pose plan (clause 5) and a small obstacle-detection plan (clause 6). The results must lie
+within the simulator's expected ranges: those of the drake backend on the same plan."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from isoplan.backends.zenoh.link import LinkSettings, open_session
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.drake, pytest.mark.slow]
+PLANS = Path(__file__).resolve().parent.parent / "plans"
+SPEED = "10"
+
+SMALL = {
+    "pose": "tests:\n  pose:\n    trials: 2\n    configurations:\n"
+    "      - {path: straight, load: none}\n",
+    "obstacle_detection": "tests:\n  obstacle_detection:\n    objects: [O2]\n"
+    "    lateral: centre\n    loads: none\n    trials: 2\n",
+}
+
+
+@pytest.fixture(scope="module")
+def router() -> Iterator[str]:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
+    yield endpoint
+    session.close()
+
+
+def small_plan(tmp_path: Path, clause: str) -> Path:
+    path = tmp_path / f"{clause}.yaml"
+    path.write_text(f"extends: {PLANS / (clause + '.yaml')}\nname: zenoh CI {clause}\n" + SMALL[clause])  # fmt: skip
+    return path
+
+
+def run(plan: Path, store: Path, *extra: str) -> int:
+    from isoplan.runner.cli import main
+
+    return main(["run", str(plan), "--store", str(store), "--accept-deviations", "--yes", *extra])
+
+
+def records(store: Path) -> list:
+    from isoplan.runner.store import Store
+
+    with Store(str(store)) as st:
+        rid = st.run("last").id
+        rows = st.trials(rid)
+        return [(row, st.record(rid, row.trial_id)) for row in rows]
+
+
+def final_x(rec) -> float:
+    return float(rec.ground_truth[-1, 1])
+
+
+@pytest.mark.parametrize("convention", ["ros2dds", "rmw_zenoh"])
+@pytest.mark.parametrize("clause", ["pose", "obstacle_detection"])
+def test_plan_on_the_simulated_robot_over_zenoh(
+    router: str, tmp_path: Path, convention: str, clause: str
+) -> None:
+    plan = small_plan(tmp_path, clause)
+    assert run(plan, tmp_path / "drake.db") == 0
+    expected = records(tmp_path / "drake.db")
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+         "--plan", str(plan), "--convention", convention, "--speed", SPEED],
+        stderr=subprocess.DEVNULL,
+        env={**os.environ},
+    )  # fmt: skip
+    try:
+        code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
+                   "-o", f"convention={convention}", "--retries", "0")  # fmt: skip
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    assert code == 0
+    got = records(tmp_path / "zenoh.db")
+    assert [row.outcome for row, _ in got] == ["completed"] * len(expected)
+    for (_, rec), (_, ref) in zip(got, expected, strict=True):
+        assert rec.termination == ref.termination
+        assert rec.extras["convention"] == convention
+        assert not rec.contacts()
+        if clause == "pose":
+            assert rec.attained[0, :2] == pytest.approx(ref.attained[0, :2], abs=0.02)
+            assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.05  # plan: A_p < 50 mm
+        else:  # the robot stops in front of O2 where the batch simulator stops
+            assert final_x(rec) == pytest.approx(final_x(ref), abs=0.15)
