@@ -156,3 +156,14 @@ def test_evaluate_clause_10_with_a_shifted_map_and_its_registration() -> None:
     assert by[("reg=feature_fit", "cell_distance_max")].value == pytest.approx(0.0, abs=1e-9)
     assert by[("reg=identity", "coverage")].unit == "1"
     assert by[("reg=identity", "pair_error_relative")].unit == "%"
+
+
+def test_visible_surface_excludes_what_other_solids_hide() -> None:
+    from isoplan.spec.metrics.mapping import visible_surface_samples
+
+    _, w = visible_surface_samples(WALLS, (0.0, 0.0, 4.0, 3.0), 0.01)
+    assert w.sum() == pytest.approx(16.0, abs=1e-9)  # 2 (4 + 3) of walls + 2 m of pillar
+    panel = Solid("N_south", "feature", "box", 2.0, 0.05, 0.0, 0.5, 0.1, 0.0, 1.0)
+    _, w = visible_surface_samples((*WALLS, panel), (0.0, 0.0, 4.0, 3.0), 0.01)
+    # the 0.5 m of wall behind the panel is hidden; its face (0.5 m) and ends (2 x 0.1 m) show
+    assert w.sum() == pytest.approx(16.0 - 0.5 + 0.5 + 0.2, abs=1e-9)

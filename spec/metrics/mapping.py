@@ -186,7 +186,8 @@ def visible_surface_samples(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points along the true surfaces and the length each stands for.
 
-    Edge parts hidden inside another solid or outside ``area`` (when given) are dropped.
+    Edge parts inside or on the outline of another solid (a wall face behind a panel, the
+    joint of two walls) or outside ``area`` (when given) are dropped.
     """
     a, b = solid_edges(solids)
     pts, weights, owner = [], [], []
@@ -204,8 +205,8 @@ def visible_surface_samples(
         return np.empty((0, 2)), np.empty(0)
     p, w, o = np.concatenate(pts), np.concatenate(weights), np.concatenate(owner)
     keep_mask = np.ones(len(p), dtype=bool)
-    for idx, solid in enumerate(solids):
-        keep_mask &= ~(inside_solid(p, solid, margin=EDGE_TOLERANCE) & (o != idx))
+    for idx, solid in enumerate(solids):  # on or inside another solid: hidden by it
+        keep_mask &= ~(inside_solid(p, solid, margin=-EDGE_TOLERANCE) & (o != idx))
     if area is not None:
         x0, y0, x1, y1 = area
         tol = EDGE_TOLERANCE
