@@ -47,16 +47,16 @@ class OccupancyMapper:
             keep = steps[None, :] < (max_free[:, None] - res)
             fx = (x + steps[None, :] * c[:, None])[keep]
             fy = (y + steps[None, :] * s[:, None])[keep]
-            self._add(fx, fy, L_FREE, unique=True)
-        self._add(x + r[hit] * c[hit], y + r[hit] * s[hit], L_OCC, unique=True)
+            self._add(fx, fy, L_FREE)
+        self._add(x + r[hit] * c[hit], y + r[hit] * s[hit], L_OCC)
 
-    def _add(self, px: np.ndarray, py: np.ndarray, value: float, *, unique: bool) -> None:
+    def _add(self, px: np.ndarray, py: np.ndarray, value: float) -> None:
+        """Add ``value`` once to every cell hit (a fancy-index write applies a repeated
+        index once, so several samples in one cell count once per scan)."""
         col = np.floor((px - self.origin[0]) / self.resolution).astype(np.int64)
         row = np.floor((py - self.origin[1]) / self.resolution).astype(np.int64)
         ok = (col >= 0) & (col < self.cols) & (row >= 0) & (row < self.rows)
         flat = row[ok] * self.cols + col[ok]
-        if unique:
-            flat = np.unique(flat)
         view = self.logodds.reshape(-1)
         view[flat] = np.clip(view[flat] + value, L_MIN, L_MAX)
         self.seen.reshape(-1)[flat] = True

@@ -117,9 +117,7 @@ class RobotCore:
         self.world = world or World(())
         self.planner = planner
         self.mapper = mapper
-        rng = streams(
-            seed, ("hardware", "plant", "lidar", "landmarks", "measure", "placement")
-        )
+        rng = streams(seed, ("hardware", "plant", "lidar", "landmarks", "measure", "placement"))
         self._tick_noise = NormalStream(rng["plant"], 5)
         self._lidar_rng = rng["lidar"]
         self._landmark_noise = NormalStream(rng["landmarks"], 2, chunk=512)
@@ -504,10 +502,12 @@ class RobotCore:
     def _route_blocked(self) -> bool:
         """Do the remembered points now block the route ahead (footprint + inflation)?"""
         infl = self.settings.inflation
-        poses = self._route_ahead(3.0)
-        hit = points_in_rectangles(
-            self.known_points, poses, self.length / 2.0 + infl, self.width / 2.0 + infl
-        )
+        ahead = 3.0
+        poses = self._route_ahead(ahead)
+        kp = self.known_points
+        reach = ahead + math.hypot(self.length, self.width) + infl
+        kp = kp[(kp[:, 0] - self.xe) ** 2 + (kp[:, 1] - self.ye) ** 2 < reach * reach]
+        hit = points_in_rectangles(kp, poses, self.length / 2.0 + infl, self.width / 2.0 + infl)
         return bool(hit[3:].any())
 
     def _remember(self, pts: np.ndarray) -> int:

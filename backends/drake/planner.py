@@ -30,6 +30,8 @@ _GRID = 0.02
 RELAX_RADIUS = 0.3
 """m around the start within which the inflation margin is not required."""
 PLAN_ATTEMPTS = 3
+OMPL_CHECK = 0.04
+"""m between OMPL's validity checks along motions (the result is re-checked densely)."""
 SWEEP_STEP = math.radians(3.0)
 """rad between checked headings when the dense re-check sweeps a turn in place."""
 """OMPL runs per request when a found path fails the differential-drive re-check."""
@@ -225,7 +227,8 @@ class SE2Planner:
         ss.setStateValidityChecker(lambda s: self.valid(s.getX(), s.getY(), s.getYaw()))
         si = ss.getSpaceInformation()
         extent = max(x1 - x0, y1 - y0)
-        si.setStateValidityCheckingResolution(min(0.01, self.settings.planner_resolution / extent))
+        # OMPL's own motion checks every OMPL_CHECK m; the result is re-checked densely.
+        si.setStateValidityCheckingResolution(min(0.05, OMPL_CHECK / extent))
         st = space.allocState()
         st.setX(start[0])
         st.setY(start[1])
