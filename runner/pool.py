@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import signal
+import threading
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
@@ -111,7 +112,15 @@ class WorkerPool:
         process = self._ctx.Process(
             target=_worker_main, args=(child, self.factory, self.settings), daemon=True
         )
-        process.start()
+        # a Ctrl-C at the terminal reaches the whole process group: the worker inherits an
+        # ignored SIGINT from its first instruction on (the parent decides what it means)
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+        try:
+            process.start()
+        finally:
+            if main:
+                signal.signal(signal.SIGINT, previous)
         child.close()
         return _Worker(process, parent)
 
