@@ -199,3 +199,16 @@ def test_public_api_names_resolve() -> None:
         assert getattr(spec, name) is not None, name
     with pytest.raises(AttributeError, match="no attribute"):
         _ = spec.not_a_metric
+
+
+def test_bootstrap_batches_give_the_same_interval(monkeypatch: pytest.MonkeyPatch) -> None:
+    import isoplan.spec.metrics.common as common
+
+    x = np.random.default_rng(9).normal(size=(30, 7, 2))
+
+    def stat(b: np.ndarray) -> np.ndarray:
+        return b.mean(axis=(1, 2, 3))
+
+    whole = bootstrap_interval(x, stat, "batch")
+    monkeypatch.setattr(common, "BOOTSTRAP_BATCH", 1000)
+    assert bootstrap_interval(x, stat, "batch") == whole

@@ -34,6 +34,8 @@ BOOTSTRAP_SEED = 18646
 BOOTSTRAP_MAX_N = 500
 """Above this many trials the bootstrap draws m = BOOTSTRAP_MAX_N out of n and rescales
 the spread by sqrt(m / n) (m-out-of-n bootstrap, valid for smooth statistics)."""
+BOOTSTRAP_BATCH = 4_000_000
+"""Numbers resampled at once; larger problems are processed in batches of resamples."""
 FEW_TRIALS = 10
 """Fewer trials than this carry a warning into the report (clause 5 [default] lower bound)."""
 
@@ -226,7 +228,12 @@ def bootstrap_interval(
     rng = np.random.default_rng(seed_for(key))
     m = min(n, BOOTSTRAP_MAX_N)
     idx = rng.integers(0, n, size=(resamples, m))
-    stats = np.asarray(statistic(np.take(x, idx, axis=0)), dtype=float)
+    per_resample = m * max(1, x[0].size)
+    step = max(1, BOOTSTRAP_BATCH // per_resample)  # bound the temporaries, same result
+    stats = np.concatenate([
+        np.asarray(statistic(np.take(x, idx[lo : lo + step], axis=0)), dtype=float).ravel()
+        for lo in range(0, resamples, step)
+    ])  # fmt: skip
     a = 1.0 - confidence
     q_lo, q_hi = np.quantile(stats, [a / 2, 1 - a / 2])
     if m == n:
