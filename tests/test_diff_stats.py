@@ -79,6 +79,8 @@ def test_brown_forsythe_detects_a_wider_spread_not_a_shift() -> None:
 def test_classify_by_samples_unit_and_name() -> None:
     assert classify("success_rate", "1", [1, 0, 1], [1, 1]) == "rate"
     assert classify("contact_count", "1", [0, 2], [1, 3]) == "location"
+    assert classify("contact_count", "1", [0, 0], [1, 0]) == "location"  # a count, not a rate
+    assert classify("features_found", "1", [1.0, 0.8], [1.0, 1.0]) == "location"
     assert classify("R_p", "m", [0.1, 0.2], [0.1, 0.3]) == "spread"
     assert classify("RT_p", "m", [0.1], [0.2]) == "spread"
     assert classify("A_p", "m", [0.1, 0.2], [0.1, 0.3]) == "location"

@@ -82,3 +82,13 @@ def test_report_renders_without_console_errors(tmp_path: Path) -> None:
     # a long page of tables and plots: far from blank, with ink down to the clause 10 plots
     assert np.unique(grey).size > 50
     assert grey[4500:6000].min() < 100
+
+
+def test_diff_page_renders_without_console_errors(tmp_path: Path) -> None:
+    db = tmp_path / "s.db"
+    a = synthetic_run(db, seed=1)
+    b = synthetic_run(db, seed=2, pose_shift=0.02)
+    page = tmp_path / "diff.html"
+    assert main(["diff", a, b, "--store", str(db), "--html", str(page)]) == 1
+    messages = screenshot(page, tmp_path / "diff.png", tmp_path / "profile", "1200,1600")
+    assert messages == []

@@ -98,7 +98,10 @@ def render_html(diff: Diff) -> str:
     )
     warnings = "".join(f"<li>{escape(w)}</li>" for w in diff.comparability.warnings)
     legend = "".join(f"<li><b>{escape(k)}</b>: {escape(v)}</li>" for k, v in MARKS.items())
-    css = CSS + "tr.regression td{background:#fde2e4}tr.improvement td{background:#e3f5e1}"
+    css = CSS + (
+        "main{max-width:1500px}td,th{font-size:12px}"
+        "tr.regression td{background:#fde2e4}tr.improvement td{background:#e3f5e1}"
+    )
     return (
         '<!DOCTYPE html><html lang="en"><head><meta charset="utf-8">'
         f'<meta http-equiv="Content-Security-Policy" content="{CSP}">'

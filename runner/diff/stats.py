@@ -2,8 +2,8 @@
 
 Which test a metric gets follows from what its samples are:
 
-- **rate** (success, detection: samples all 0 or 1, unit ``"1"`` or ``"%"``): Fisher's
-  exact test on the 2×2 table of successes and failures;
+- **rate** (``*_rate`` metrics such as success and detection, whose per-trial samples are
+  0 or 1): Fisher's exact test on the 2×2 table of successes and failures;
 - **spread** (repeatability R_p, R_o, RT_p and standard deviations): the Brown–Forsythe
   test (Levene's test about the median), which asks whether the samples scatter differently;
 - **location** (everything else: distances, angles, times, ratios): Welch's t-test by
@@ -52,9 +52,10 @@ class TestResult:
 def classify(name: str, unit: str, a: Sequence[float], b: Sequence[float]) -> TestKind:
     """The kind of test that fits metric ``name`` with per-trial samples ``a`` and ``b``."""
     values = np.concatenate([np.asarray(a, float), np.asarray(b, float)])
-    if unit in RATE_UNITS and values.size and np.isin(values, (0.0, 1.0)).all():
-        return "rate"
     base = name.split("[", 1)[0].split("@", 1)[0]
+    binary = values.size > 0 and bool(np.isin(values, (0.0, 1.0)).all())
+    if base.endswith("_rate") and unit in RATE_UNITS and binary:
+        return "rate"
     if base in SPREAD_METRICS or base.startswith(("std", "sd_")) or base.endswith(("_std", "_sd")):
         return "spread"
     return "location"
