@@ -14,6 +14,7 @@ from typing import Any, TextIO
 
 import click
 from isoplan.runner.store import DEFAULT_STORE, Store
+from isoplan.spec.trial import CLAUSE_NUMBERS
 
 _TO_REPORT: dict[str, tuple[str, float]] = {
     "m": ("m", 1.0),
@@ -77,7 +78,10 @@ def render_tables(metrics: Sequence[Any], out: TextIO) -> None:
         console.print("no results stored for this run", markup=False)
         return
     for clause in dict.fromkeys(r["clause"] for r in rows):
-        table = Table(title=f"{clause}", title_justify="left")
+        number = CLAUSE_NUMBERS.get(clause)
+        table = Table(
+            title=f"clause {number}: {clause}" if number else clause, title_justify="left"
+        )
         for name, justify in (
             ("configuration", "left"), ("metric", "left"), ("value", "right"),
             ("unit", "left"), ("n", "right"), ("95 % CI", "right"),
@@ -99,8 +103,10 @@ def command(run: str, store_path: str, as_json: bool) -> None:
     with Store(store_path, readonly=True) as store:
         row = store.run(run)
         metrics = store.metrics(row.id)
+        counts = store.counts(row.id)
     if as_json:
         click.echo(json.dumps(metric_rows(metrics), indent=2))
         return
     click.echo(f"run {row.id}: {row.robot or '?'} {row.firmware or ''} on {row.backend} ({row.status})")  # fmt: skip
+    click.echo("trials: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
     render_tables(metrics, sys.stdout)
