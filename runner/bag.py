@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterable
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -118,28 +119,36 @@ def _iso_to_ns(stamp: str) -> int:
     return int(datetime.fromisoformat(stamp.replace("Z", "+00:00")).timestamp() * 1e9)
 
 
-def last_stamp_ns(path: Path) -> int | None:
-    """The latest log time in an MCAP file, also when it was cut short (no summary)."""
-    from mcap.reader import make_reader
-    from mcap.records import Message
+def scan_segment(path: Path) -> tuple[int | None, set[str]]:
+    """(latest log time, ids of the trials whose end marker is in the file) of a segment.
+
+    Reads record by record, so a segment cut short by a crash yields what it holds.
+    """
+    from mcap.records import Channel, Message
     from mcap.stream_reader import StreamReader
 
-    try:
-        with open(path, "rb") as f:
-            summary = make_reader(f).get_summary()
-            if summary is not None and summary.statistics is not None:
-                return int(summary.statistics.message_end_time)
-    except Exception:
-        pass
-    latest = None
+    latest: int | None = None
+    ended: set[str] = set()
+    marker_channels: set[int] = set()
     try:
         with open(path, "rb") as f:
             for record in StreamReader(f, skip_magic=False).records:
-                if isinstance(record, Message):
+                if isinstance(record, Channel) and record.topic == "/isoplan/trial":
+                    marker_channels.add(record.id)
+                elif isinstance(record, Message):
                     latest = max(latest or 0, int(record.log_time))
+                    if record.channel_id in marker_channels:
+                        marker = json.loads(rosio.decode_string(rosio.deserialize(record.data, rosio.STRING)))  # fmt: skip
+                        if marker.get("event") == "end":
+                            ended.add(str(marker.get("trial_id")))
     except Exception:  # a truncated tail: keep what was read
         pass
-    return latest
+    return latest, ended
+
+
+def last_stamp_ns(path: Path) -> int | None:
+    """The latest log time in an MCAP file, also when it was cut short (no summary)."""
+    return scan_segment(path)[0]
 
 
 class RunBag:
@@ -157,9 +166,23 @@ class RunBag:
         self._next_offset_ns = 0
         self.error: str | None = None
         earlier = [p for p in sorted(self.path.parent.glob(self.path.name.split(".")[0] + ".*mcap")) if p != self.path]  # fmt: skip
-        ends = [e for e in (last_stamp_ns(p) for p in earlier) if e is not None]
+        scans = [scan_segment(p) for p in earlier]
+        ends = [e for e, _ in scans if e is not None]
         if ends:
             self._next_offset_ns = max(ends) - self.run_start_ns + TRIAL_GAP_NS
+        self.in_earlier_segments: set[str] = set().union(*(ids for _, ids in scans))
+        """Trials already written (up to their end marker) in earlier segments of the run."""
+
+    def backfill(self, results: Iterable[TrialResult]) -> int:
+        """Write stored trials missing from every segment (e.g. committed just before a
+        crash, before their bag write); returns how many were written."""
+        n = 0
+        for result in results:
+            if result.trial.trial_id not in self.in_earlier_segments:
+                self.write_trial(result)
+                self.in_earlier_segments.add(result.trial.trial_id)
+                n += 1
+        return n
 
     def _open(self) -> None:
         from mcap.writer import CompressionType, Writer

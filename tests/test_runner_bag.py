@@ -121,3 +121,19 @@ def test_vectorised_cdr_matches_rosbags_byte_for_byte() -> None:
     for i, (s, r) in enumerate(zip(stamps.tolist(), rows, strict=True)):
         assert fast[i] == rosio.serialize(rosio.pose_stamped(s, r[1], r[2], r[3], "facility"))
         assert odo[i] == rosio.serialize(rosio.odometry(s, r[1], r[2], r[3]))
+
+
+def test_resume_backfills_stored_trials_missing_from_the_bag(tmp_path: Path) -> None:
+    from isoplan.runner.bag import scan_segment
+
+    store = tmp_path / "isoplan.db"
+    trials = make_schedule(8)
+    first = RunBag(segment_path(store, "RUN"), now())
+    for t in trials[:5]:
+        first.write_trial(_result(t))
+    first.close()
+    second = RunBag(segment_path(store, "RUN"), now())
+    assert second.in_earlier_segments == {t.trial_id for t in trials[:5]}
+    assert second.backfill(_result(t) for t in trials) == 3
+    second.close()
+    assert scan_segment(second.path)[1] == {t.trial_id for t in trials[5:]}

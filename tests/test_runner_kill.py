@@ -118,3 +118,7 @@ def test_cli_sigkill_and_resume_last(tmp_path: Path) -> None:
         assert s.metrics(rid) and s.run(rid).status == "completed"
     bags = sorted((tmp_path / "isoplan-runs").glob(f"{rid}*.mcap"))
     assert len(bags) == 3  # the first segment and one per resume
+    from isoplan.runner.bag import scan_segment
+
+    in_bags = [scan_segment(b)[1] for b in bags]
+    assert set().union(*in_bags) == {r.trial_id for r in rows}  # every stored trial is in a bag

@@ -22,6 +22,7 @@ from isoplan.backends.registry import backend_target, check_capabilities, load_b
 from isoplan.runner.bag import RunBag, bag_dir, segment_path
 from isoplan.runner.commands.results import render_tables
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
+from isoplan.runner.outcomes import Outcome, TrialResult
 from isoplan.runner.plan_diff import plan_changes
 from isoplan.runner.progress import make_progress
 from isoplan.runner.prompts import Confirmer, TerminalConfirmer, auto_confirmer
@@ -242,6 +243,21 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
     else:
         confirm = TerminalConfirmer(out, pause=progress.paused)
     bag = None if no_bag else RunBag(segment_path(store_path, run.id), run.started)
+    if bag is not None and run.resumes:
+        missing = [r for r in store.trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
+        if missing:
+            bag.backfill(
+                TrialResult(
+                    r.trial(),
+                    Outcome(r.outcome),
+                    r.reason or "",
+                    r.started or "",
+                    r.ended or "",
+                    store.record(run.id, r.trial_id),
+                )  # fmt: skip
+                for r in missing
+            )
+            progress.note(f"run bag: {len(missing)} stored trials missing from earlier segments written to {bag.path.name}")  # fmt: skip
     for f in prepared.findings:
         if f["level"] != "error" or f["accepted"]:
             progress.note(f"{f['level']}: clause {f['clause']} {f['rule']}: {f['message']}")
