@@ -4,7 +4,8 @@ Written by the runner beside the store at ``<store stem>-runs/<run_id>.mcap``; a
 run appends a new segment ``<run_id>.<k>.mcap`` instead of rewriting. Time stamps are
 ``run_start_ns + trial_offset_ns + round(t * 1e9)``, where ``trial_offset_ns`` places each
 trial after the previous one (and no earlier than its wall-clock start), so a bag's clock
-only moves forward. The database stays the source of truth: a process that dies leaves a
+only moves forward, across segments too. On resume, stored trials that no earlier segment
+holds (committed just before a crash) are written into the new segment first. The database stays the source of truth: a process that dies leaves a
 bag cut after its last flushed trial, and a bag that cannot be written only warns.
 """
 
