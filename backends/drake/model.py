@@ -728,7 +728,7 @@ class RobotCore:
         if not stop:
             px, py = w.x, w.y
             prev_u = (ux, uy)
-            corner_d = dist
+            corner_d = max(0.0, dist - w.radius)  # at corner speed when it switches
             for i in range(self.wp + 1, len(self.route)):
                 nx = self.route[i]
                 lx, ly = nx.x - px, nx.y - py
@@ -781,6 +781,8 @@ class RobotCore:
                 self.w_ref = self._turn_rate(alpha)
                 return
         ld = max(math.hypot(lx - xe, ly - ye), 1e-3)
+        # Slow down while the heading is still off the path (after a corner).
+        v = min(v, max(prof.creep_speed, self.speed * max(0.2, math.cos(alpha))))
         self.v_ref = v
         self.w_ref = max(-self.w_max, min(self.w_max, 2.0 * v * math.sin(alpha) / ld))
 

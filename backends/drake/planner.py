@@ -29,8 +29,8 @@ _OMPL_SEED = 18646
 _GRID = 0.02
 RELAX_RADIUS = 0.3
 """m around the start within which the inflation margin is not required."""
-PLAN_ATTEMPTS = 3
-OMPL_CHECK = 0.04
+PLAN_ATTEMPTS = 5
+OMPL_CHECK = 0.03
 """m between OMPL's validity checks along motions (the result is re-checked densely)."""
 SWEEP_STEP = math.radians(3.0)
 """rad between checked headings when the dense re-check sweeps a turn in place."""
@@ -248,11 +248,29 @@ class SE2Planner:
         smoothed = og.PathSimplifier(si)
         smoothed.smoothBSpline(path)
         smooth = [_xyyaw(path.getState(i)) for i in range(path.getStateCount())]
-        for candidate in (smooth, raw):
-            tangent = _tangent_poses(candidate, start[2])
-            if self._dense_ok(tangent):
+        for candidate in (smooth, raw, self._shortcut(raw, start[2])):
+            if candidate and self._dense_ok(_tangent_poses(candidate, start[2])):
                 return PlanResult(path=tuple((x, y) for x, y, _ in candidate))
         return PlanResult(path=None, reason="planned path fails the dense re-check")
+
+    def _shortcut(
+        self, path: list[tuple[float, float, float]], yaw0: float
+    ) -> list[tuple[float, float, float]] | None:
+        """Greedy deterministic shortcut of ``path`` in differential-drive moves (turn in
+        place, then straight), from each vertex to the farthest vertex reachable."""
+        out = [path[0]]
+        yaw, i = yaw0, 0
+        while i < len(path) - 1:
+            for j in range(len(path) - 1, i, -1):
+                (x0, y0, _), (x1, y1, _) = path[i], path[j]
+                seg = math.atan2(y1 - y0, x1 - x0)
+                if self._dense_ok([(x0, y0, yaw), (x0, y0, seg), (x1, y1, seg)]):
+                    out.append(path[j])
+                    yaw, i = seg, j
+                    break
+            else:
+                return None
+        return out
 
 
 def _lane_points(
