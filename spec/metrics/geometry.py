@@ -1,8 +1,8 @@
 """Vectorised planar geometry behind the clause results (ISO 18646-2 clauses 6–10).
 
-- :func:`closest_on_segments`: exact distance of many points to a set of segments
-  (chunked: per segment a few passes over a cache-sized chunk of points, no (N, S)
-  matrix of the whole input);
+- :func:`distance_to_segments` / :func:`closest_on_segments`: exact distance of many points
+  to a set of segments (chunked: per segment a few passes over a cache-sized chunk of
+  points, no (N, S) matrix of the whole input), with the nearest segment for the latter;
 - :func:`solid_edges`: the boundary segments of facility solids (boxes and cylinders);
 - :func:`footprint_gap`: exact gap between the robot's rectangular footprint at many poses
   and one facility solid (0 when they overlap).
@@ -32,11 +32,7 @@ class Closest:
     u: np.ndarray
 
 
-def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Closest:
-    """Exact distance from each point (N, 2) to the nearest of the segments a[s] -> b[s].
-
-    Ties go to the segment with the lowest index. Degenerate segments (a == b) are points.
-    """
+def _check_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray):
     p = np.asarray(points, dtype=float)
     a = np.asarray(a, dtype=float).reshape(-1, 2)
     b = np.asarray(b, dtype=float).reshape(-1, 2)
@@ -44,22 +40,31 @@ def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Clo
         raise MetricError(f"points must have shape (N, 2), got {p.shape}")
     if a.shape[0] == 0:
         raise MetricError("no segments to measure against")
-    n = p.shape[0]
-    nseg = a.shape[0]
+    return p, a, b
+
+
+def _nearest_squared(
+    p: np.ndarray, a: np.ndarray, b: np.ndarray, track: bool
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """Squared distance to the nearest segment per point, and (``track``) its index.
+
+    Each point is a complex number; per segment one complex multiply by the conjugate unit
+    direction gives (along, across) in the segment's frame; the excess of ``along`` beyond
+    [0, length] and ``across`` give the squared distance. Chunks of :data:`CHUNK` points.
+    """
+    n, nseg = p.shape[0], a.shape[0]
     best = np.empty(n)
-    seg = np.empty(n, dtype=np.intp)
-    # Each point as a complex number; per segment one complex multiply by the conjugate
-    # unit direction gives (along, across) in the segment's frame in a single pass.
+    seg = np.empty(n, dtype=np.intp) if track else None
     z_all = np.empty(n, dtype=complex)
     z_all.real, z_all.imag = p[:, 0], p[:, 1]
     d = (b[:, 0] - a[:, 0]) + 1j * (b[:, 1] - a[:, 1])
     length = np.abs(d)
     turn = np.conj(np.where(length > 0, d / np.where(length > 0, length, 1.0), 1.0))
     offset = (a[:, 0] + 1j * a[:, 1]) * turn
-    size = min(max(1, CHUNK // max(1, nseg // 4)), n)  # keep the (segments, chunk) block small
+    size = max(1, min(CHUNK // max(1, nseg // 4) if track else CHUNK, n))
     w = np.empty(size, dtype=complex)
-    tmp = np.empty(size)
-    block = np.empty((nseg, size))
+    tmp, sq = np.empty(size), np.empty(size)
+    block = np.empty((nseg, size)) if track else None
     cols = np.arange(size)
     for lo in range(0, n, size):
         z = z_all[lo : lo + size]
@@ -71,23 +76,45 @@ def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Clo
             along = cw.real
             np.clip(along, 0.0, length[s], out=ct)
             along -= ct  # distance beyond the segment's ends, along it
-            d2 = block[s, :k]
+            d2 = block[s, :k] if block is not None else sq[:k]
             np.multiply(along, along, out=d2)
             across = cw.imag
             np.multiply(across, across, out=ct)
             d2 += ct
-        win = block[:, :k].argmin(axis=0)
-        seg[lo : lo + k] = win
-        best[lo : lo + k] = block[win, cols[:k]]
-    # the parameter on the winning segment, in one vectorised pass
+            if block is None:
+                if s == 0:
+                    best[lo : lo + k] = d2
+                else:
+                    np.minimum(best[lo : lo + k], d2, out=best[lo : lo + k])
+        if block is not None and seg is not None:
+            win = block[:, :k].argmin(axis=0)
+            seg[lo : lo + k] = win
+            best[lo : lo + k] = block[win, cols[:k]]
+    return best, seg
+
+
+def distance_to_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Exact distance from each point (N, 2) to the nearest of the segments a[s] -> b[s]."""
+    p, a, b = _check_segments(points, a, b)
+    best, _ = _nearest_squared(p, a, b, track=False)
+    return np.sqrt(best, out=best)
+
+
+def closest_on_segments(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> Closest:
+    """:func:`distance_to_segments` plus the nearest segment and the parameter on it.
+
+    Ties go to the segment with the lowest index. Degenerate segments (a == b) are points.
+    """
+    p, a, b = _check_segments(points, a, b)
+    best, seg = _nearest_squared(p, a, b, track=True)
+    assert seg is not None
     ax, ay = a[:, 0], a[:, 1]
     ux, uy = b[:, 0] - ax, b[:, 1] - ay
     ll = ux * ux + uy * uy
     inv = np.divide(1.0, ll, out=np.zeros_like(ll), where=ll > 0)
     par = ((p[:, 0] - ax[seg]) * ux[seg] + (p[:, 1] - ay[seg]) * uy[seg]) * inv[seg]
     np.clip(par, 0.0, 1.0, out=par)
-    dist = np.sqrt(best, out=best)
-    return Closest(dist, seg, par)
+    return Closest(np.sqrt(best, out=best), seg, par)
 
 
 def point_segment_distances(point: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

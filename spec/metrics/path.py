@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from isoplan.spec.errors import MetricError
@@ -28,7 +29,12 @@ from isoplan.spec.metrics.common import (
     metric,
     recast_deg,
 )
-from isoplan.spec.metrics.geometry import closest_on_segments, polyline_arclength
+from isoplan.spec.metrics.geometry import (
+    Closest,
+    closest_on_segments,
+    distance_to_segments,
+    polyline_arclength,
+)
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "path_deviation"
@@ -41,8 +47,9 @@ STATION_CELLS = 2_000_000
 class PathDeviation:
     """Result of :func:`path_deviation`: metres, heading in degrees (None without heading).
 
-    ``distance`` and ``arc_length`` (of the closest point along the path) are per sample;
-    ``heading_error`` is the signed per-sample heading deviation or None.
+    ``distance`` is per sample; ``heading_error`` the signed per-sample heading deviation
+    or None; ``arc_length`` (of each sample's closest point along the path) is computed on
+    first access when the samples had no heading.
     """
 
     max: float
@@ -53,8 +60,19 @@ class PathDeviation:
     heading_mean: float | None
     heading_rms: float | None
     distance: np.ndarray = field(repr=False, compare=False)
-    arc_length: np.ndarray = field(repr=False, compare=False)
     heading_error: np.ndarray | None = field(repr=False, compare=False)
+    _path: np.ndarray = field(repr=False, compare=False)
+    _points: np.ndarray = field(repr=False, compare=False)
+
+    @cached_property
+    def arc_length(self) -> np.ndarray:
+        return _arc_length(self._path, closest_on_segments(self._points, self._path[:-1],
+                                                           self._path[1:]))  # fmt: skip
+
+
+def _arc_length(path: np.ndarray, close: Closest) -> np.ndarray:
+    seg_len = np.hypot(*np.diff(path, axis=0).T)
+    return polyline_arclength(path)[close.segment] + close.u * seg_len[close.segment]
 
 
 def clean_polyline(command_path: np.ndarray) -> np.ndarray:
@@ -85,19 +103,21 @@ def path_deviation(command_path: np.ndarray, trajectory: np.ndarray) -> PathDevi
         raise MetricError("trajectory has no samples")
     if not np.isfinite(p).all():
         raise MetricError("trajectory samples must be finite")
-    close = closest_on_segments(p, v[:-1], v[1:])
-    d = close.distance
-    seg_len = np.hypot(*np.diff(v, axis=0).T)
-    arc = polyline_arclength(v)[close.segment] + close.u * seg_len[close.segment]
     heading = None
     hmax = hmean = hrms = None
+    extra = {}
     if p.shape[1] == 3:
+        close = closest_on_segments(p, v[:-1], v[1:])
+        d = close.distance
         seg_dir = np.degrees(np.arctan2(*np.diff(v, axis=0).T[::-1]))
         heading = recast_deg(p[:, 2] - seg_dir[close.segment])
         ah = np.abs(heading)
         hmax, hmean = float(ah.max()), float(ah.mean())
         hrms = float(np.sqrt(np.mean(heading * heading)))
-    return PathDeviation(
+        extra["arc_length"] = _arc_length(v, close)
+    else:
+        d = distance_to_segments(p, v[:-1], v[1:])
+    result = PathDeviation(
         max=float(d.max()),
         mean=float(d.mean()),
         rms=float(np.sqrt(np.mean(d * d))),
@@ -106,9 +126,12 @@ def path_deviation(command_path: np.ndarray, trajectory: np.ndarray) -> PathDevi
         heading_mean=hmean,
         heading_rms=hrms,
         distance=d,
-        arc_length=arc,
         heading_error=heading,
+        _path=v,
+        _points=p[:, :2],
     )
+    result.__dict__.update(extra)  # the cached arc length, already known with headings
+    return result
 
 
 def corner_mask(command_path: np.ndarray, arc_length: np.ndarray, zone: float) -> np.ndarray:
