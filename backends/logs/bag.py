@@ -20,8 +20,9 @@ from typing import Any
 import numpy as np
 from isoplan.backends import rosio
 from isoplan.backends.logs import db3_poses, mcap_poses
-from isoplan.backends.logs.cdr_poses import FastPathUnavailable
+from isoplan.backends.logs.cdr_poses import FastPathUnavailable, PoseColumns
 from isoplan.backends.logs.clean import poses_from_quaternions
+from isoplan.backends.logs.mcap_poses import RawMessages
 from isoplan.backends.logs.model import Recording, Stamped, Track
 from isoplan.spec.errors import BackendProtocolError, BackendUnavailable
 
@@ -77,28 +78,77 @@ def _read(reader: Any, path: Path, topics: BagTopics) -> Recording:
             f"{path}: no ground-truth topic {' or '.join(topics.ground_truth)}; "
             f"topics in the bag: {listing}. Set topics.ground_truth in the lab profile."
         )
+    for field, msgtype in (("map", rosio.OCCUPANCY_GRID), ("markers", rosio.STRING), ("events", rosio.STRING)):  # fmt: skip
+        if chosen[field]:
+            _expect(present, chosen[field], msgtype)
     rec = Recording(source=str(path), ground_truth=Track.empty())
     rec.topics = {f: t for f, t in chosen.items() if t is not None}
-    rec.ground_truth = _track(reader, path, gt_topic, present[gt_topic], rec.notes)
+    source = _Source(reader, path, present, gt_topic, list(rec.topics.values()), rec.notes)
+    rec.ground_truth = source.track(gt_topic)
     if chosen["odom"]:
-        rec.odometry = _track(reader, path, chosen["odom"], present[chosen["odom"]], rec.notes)
+        rec.odometry = source.track(chosen["odom"])
     if chosen["map"]:
-        _expect(present, chosen["map"], rosio.OCCUPANCY_GRID)
-        rec.maps = [
-            Stamped(_stamp(m, t), rosio.decode_grid(m)) for t, m in _messages(reader, chosen["map"])
-        ]
+        rec.maps = [Stamped(_stamp(m, t), rosio.decode_grid(m)) for t, m in source.messages(chosen["map"])]  # fmt: skip
     for field in ("markers", "events"):
         if chosen[field]:
-            _expect(present, chosen[field], rosio.STRING)
-            setattr(
-                rec,
-                field,
-                [
-                    Stamped(t, _json(m, chosen[field], t))
-                    for t, m in _messages(reader, chosen[field])
-                ],
-            )
+            setattr(rec, field, [Stamped(t, _json(m, chosen[field], t)) for t, m in source.messages(chosen[field])])  # fmt: skip
     return rec
+
+
+class _Source:
+    """Messages of the chosen topics: one fast pass over MCAP files (pose topic decoded in
+    bulk, the other topics kept raw), the sqlite3 fast path for a pose topic, else rosbags."""
+
+    def __init__(self, reader: Any, path: Path, present: dict[str, str], gt_topic: str, wanted: list[str], notes: list[str]) -> None:  # fmt: skip
+        self.reader, self.path, self.present, self.notes = reader, path, present, notes
+        self.poses: dict[str, PoseColumns] = {}
+        self.raw: RawMessages | None = None
+        fast, self.files = _storage_files(path)
+        pose_topic = gt_topic if present[gt_topic] == rosio.POSE_STAMPED else None
+        try:
+            if fast is mcap_poses:
+                cols, self.raw = mcap_poses.scan(self.files, pose_topic, [t for t in wanted if t != pose_topic])  # fmt: skip
+            elif fast is db3_poses and pose_topic is not None:
+                cols = db3_poses.read_pose_topic(self.files, pose_topic)
+            else:
+                return
+        except FastPathUnavailable as why:
+            notes.append(f"{path}: read with rosbags ({why})")
+            self.raw = None
+            return
+        if pose_topic is not None:
+            self.poses[pose_topic] = cols
+
+    def messages(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """(log time ns, message) of one topic, in file order."""
+        if self.raw is None:
+            yield from _messages(self.reader, topic)
+            return
+        for t_ns, data in self.raw[topic]:
+            msg = rosio.deserialize(data, self.present[topic])
+            yield t_ns, msg
+
+    def track(self, topic: str) -> Track:
+        """A trajectory topic (PoseStamped, PoseWithCovarianceStamped or Odometry)."""
+        msgtype = self.present[topic]
+        if msgtype not in POSE_TYPES:
+            raise BackendProtocolError(
+                f"{self.path}: topic {topic} has type {msgtype}; a trajectory must be one of {', '.join(POSE_TYPES)}"  # fmt: skip
+            )
+        if topic in self.poses:
+            c = self.poses[topic]
+            return _columns_track(c.stamp_ns, c.log_ns, c.values, c.frame_id, topic, self.notes)
+        pose_of = POSE_TYPES[msgtype]
+        stamps, logs, rows, frame_id = [], [], [], ""
+        for t_ns, msg in self.messages(topic):
+            p = pose_of(msg)
+            o = p.orientation
+            frame_id = frame_id or msg.header.frame_id
+            stamps.append(rosio.stamp_ns(msg))
+            logs.append(t_ns)
+            rows.append((p.position.x, p.position.y, o.x, o.y, o.z, o.w))
+        values = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+        return _columns_track(np.asarray(stamps, np.int64), np.asarray(logs, np.int64), values, frame_id, topic, self.notes)  # fmt: skip
 
 
 def _choose(present: dict[str, str], candidates: tuple[str, ...]) -> str | None:
@@ -148,35 +198,6 @@ def _storage_files(path: Path) -> tuple[Any, list[Path]]:
         if path.is_dir() and (files := sorted(path.glob(f"*{suffix}"))):
             return module, files
     return None, []
-
-
-def _track(reader: Any, path: Path, topic: str, msgtype: str, notes: list[str]) -> Track:
-    """A trajectory topic: fast MCAP path for PoseStamped, rosbags otherwise."""
-    if msgtype not in POSE_TYPES:
-        raise BackendProtocolError(
-            f"{path}: topic {topic} has type {msgtype}; a trajectory must be one of {', '.join(POSE_TYPES)}"
-        )
-    fast, files = _storage_files(path)
-    frame_id = next((m.header.frame_id for _, m in _messages(reader, topic)), "")
-    if msgtype == rosio.POSE_STAMPED and fast is not None:
-        try:
-            cols = fast.read_pose_topic(files, topic)
-        except FastPathUnavailable as why:
-            notes.append(f"{topic}: read with rosbags ({why})")
-        else:
-            return _columns_track(cols.stamp_ns, cols.log_ns, cols.values, frame_id, topic, notes)
-    pose_of = POSE_TYPES[msgtype]
-    stamps, logs, rows = [], [], []
-    for t_ns, msg in _messages(reader, topic):
-        p = pose_of(msg)
-        o = p.orientation
-        stamps.append(rosio.stamp_ns(msg))
-        logs.append(t_ns)
-        rows.append((p.position.x, p.position.y, o.x, o.y, o.z, o.w))
-    values = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
-    return _columns_track(
-        np.asarray(stamps, np.int64), np.asarray(logs, np.int64), values, frame_id, topic, notes
-    )
 
 
 def _columns_track(

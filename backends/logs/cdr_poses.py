@@ -29,6 +29,8 @@ class PoseColumns:
     stamp_ns: np.ndarray
     log_ns: np.ndarray
     values: np.ndarray  # (N, 6)
+    frame_id: str = ""
+    """header.frame_id of the first message."""
 
     @classmethod
     def concatenate(cls, parts: list[PoseColumns]) -> PoseColumns:
@@ -38,12 +40,22 @@ class PoseColumns:
             np.concatenate([p.stamp_ns for p in parts]),
             np.concatenate([p.log_ns for p in parts]),
             np.concatenate([p.values for p in parts]),
+            parts[0].frame_id,
         )
 
 
 def gather(u8: np.ndarray, at: np.ndarray, dtype: str) -> np.ndarray:
-    """The little-endian scalars of ``dtype`` starting at byte offsets ``at`` of ``u8``."""
+    """The little-endian scalars of ``dtype`` starting at byte offsets ``at`` of ``u8``.
+
+    Equally spaced offsets (a table of equal-size records) are read through a strided view;
+    others by fancy indexing.
+    """
     size = np.dtype(dtype).itemsize
+    if at.size > 1:
+        step = int(at[1] - at[0])
+        if step >= size and (np.diff(at) == step).all():
+            view = np.ndarray((at.size,), dtype=dtype, buffer=u8, offset=int(at[0]), strides=(step,))  # fmt: skip
+            return view.copy()
     return u8[at[:, None] + np.arange(size)].view(dtype)[:, 0]
 
 
@@ -60,15 +72,17 @@ def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarra
     cols = [0, 8, 24, 32, 40, 48]  # x, y, qx, qy, qz, qw (z at 16 is not needed)
     values = np.column_stack([gather(u8, base + c, "<f8") for c in cols])
     columns = PoseColumns(sec * 1_000_000_000 + nsec, log_ns, values)
-    for i in {0, len(data) - 1}:
-        _verify(bytes(u8[data[i] : data[i] + size[i]]), columns, i)
+    last = _verify(bytes(u8[data[-1] : data[-1] + size[-1]]), columns, len(data) - 1)
+    columns.frame_id = _verify(bytes(u8[data[0] : data[0] + size[0]]), columns, 0) if len(data) > 1 else last  # fmt: skip
     return columns
 
 
-def _verify(raw: bytes, columns: PoseColumns, i: int) -> None:
+def _verify(raw: bytes, columns: PoseColumns, i: int) -> str:
+    """Compare record i with rosbags' deserialisation; returns its frame_id."""
     msg = rosio.deserialize(raw, rosio.POSE_STAMPED)
     p, q = msg.pose.position, msg.pose.orientation
     expected = (rosio.stamp_ns(msg), p.x, p.y, q.x, q.y, q.z, q.w)
     got = (int(columns.stamp_ns[i]), *columns.values[i].tolist())
     if expected != got:
         raise FastPathUnavailable(f"fast path disagrees with rosbags: {got} != {expected}")
+    return str(msg.header.frame_id)

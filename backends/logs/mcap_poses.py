@@ -32,12 +32,23 @@ _HEAD = struct.Struct("<BQ")
 _MSG_HEAD = 9 + 22  # opcode + length, channel id + sequence + log time + publish time
 
 
-def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
-    """Read every PoseStamped message of ``topic`` in ``files`` (in file order).
+RawMessages = dict[str, list[tuple[int, bytes]]]
+"""Topic -> its messages as (log time ns, CDR bytes), in file order."""
 
-    Raises ``FastPathUnavailable`` when the layout is not the one described above.
+
+def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
+    """Every PoseStamped message of ``topic`` in ``files`` (in file order)."""
+    return scan(files, topic, ())[0]
+
+
+def scan(files: list[Path], pose_topic: str | None, others: tuple[str, ...] | list[str]) -> tuple[PoseColumns, RawMessages]:  # fmt: skip
+    """One pass over ``files``: the PoseStamped ``pose_topic`` decoded in bulk, plus the raw
+    messages of the ``others`` topics (for the caller to deserialise; they are few).
+
+    Raises ``FastPathUnavailable`` when a file or the pose topic's layout is unexpected.
     """
     parts: list[PoseColumns] = []
+    raw: RawMessages = {t: [] for t in others}
     for path in files:
         if path.stat().st_size < len(MAGIC):
             raise FastPathUnavailable(f"{path}: too short for MCAP")
@@ -46,16 +57,15 @@ def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
             mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm,
             memoryview(mm) as view,
         ):
-            parts += _read_file(view, topic, path)
-    return PoseColumns.concatenate(parts)
+            parts += _read_file(view, _Channels(pose_topic, raw), path)
+    return PoseColumns.concatenate(parts), raw
 
 
-def _read_file(buf: memoryview, topic: str, path: Path) -> list[PoseColumns]:
+def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumns]:
     if bytes(buf[:8]) != MAGIC:
         raise FastPathUnavailable(f"{path}: not an MCAP file")
-    state = _Channels(topic)
     parts: list[PoseColumns] = []
-    loose: list[int] = []  # offsets of message records outside chunks
+    loose: list[int] = []  # offsets of pose message records outside chunks
     pos, end = 8, len(buf)
     while pos + 9 <= end:
         op, length = _HEAD.unpack_from(buf, pos)
@@ -68,8 +78,12 @@ def _read_file(buf: memoryview, topic: str, path: Path) -> list[PoseColumns]:
             part = _read_chunk(bytes(buf[body : body + length]), state)
             if part is not None:
                 parts.append(part)
-        elif op == OP_MESSAGE and struct.unpack_from("<H", buf, body)[0] in state.targets:
-            loose.append(pos)
+        elif op == OP_MESSAGE:
+            channel = struct.unpack_from("<H", buf, body)[0]
+            if channel in state.targets:
+                loose.append(pos)
+            elif channel in state.others:
+                state.keep(channel, bytes(buf[pos : body + length]))
         pos = body + length
     if loose:
         raw = bytes(buf)
@@ -78,12 +92,15 @@ def _read_file(buf: memoryview, topic: str, path: Path) -> list[PoseColumns]:
 
 
 class _Channels:
-    """Schemas and channels seen so far; ``targets`` are the channel ids of the topic."""
+    """Schemas and channels seen so far: ``targets`` are the channel ids of the pose topic,
+    ``others`` those of the topics whose raw messages are kept in ``raw``."""
 
-    def __init__(self, topic: str) -> None:
+    def __init__(self, topic: str | None, raw: RawMessages) -> None:
         self.topic = topic
+        self.raw = raw
         self.schemas: dict[int, str] = {}
         self.targets: set[int] = set()
+        self.others: dict[int, str] = {}
 
     def register(self, op: int, body: bytes) -> None:
         from mcap.records import Channel, Schema
@@ -95,6 +112,10 @@ class _Channels:
             self.schemas[schema.id] = schema.name
             return
         channel = Channel.read(stream)
+        if channel.topic in self.raw:
+            if channel.message_encoding != "cdr":
+                raise FastPathUnavailable(f"{channel.topic}: {channel.message_encoding} encoding")
+            self.others[channel.id] = channel.topic
         if channel.topic != self.topic:
             return
         if (
@@ -105,6 +126,11 @@ class _Channels:
                 f"{self.topic}: {channel.message_encoding} {self.schemas.get(channel.schema_id)}"
             )
         self.targets.add(channel.id)
+
+    def keep(self, channel: int, record: bytes) -> None:
+        """Keep a message record (opcode onwards) of one of the ``others`` topics."""
+        (log_ns,) = struct.unpack_from("<Q", record, 15)
+        self.raw[self.others[channel]].append((log_ns, record[_MSG_HEAD:]))
 
 
 def _decompress(body: bytes) -> bytes:
@@ -155,14 +181,19 @@ def _uniform_starts(buf: bytes, u8: np.ndarray, targets: set[int]) -> np.ndarray
 
 
 def _walk(buf: bytes, state: _Channels) -> np.ndarray:
-    """Record offsets of the topic's messages in a mixed chunk (Python walk of the headers)."""
+    """Record offsets of the pose topic's messages in a mixed chunk (Python walk of the
+    headers); messages of the other topics are kept raw."""
     found: list[int] = []
     unpack, pos, end = _HEAD.unpack_from, 0, len(buf)
+    targets, others = state.targets, state.others
     while pos + 9 <= end:
         op, length = unpack(buf, pos)
         if op == OP_MESSAGE:
-            if (buf[pos + 9] | buf[pos + 10] << 8) in state.targets:
+            channel = buf[pos + 9] | buf[pos + 10] << 8
+            if channel in targets:
                 found.append(pos)
+            elif channel in others:
+                state.keep(channel, buf[pos : pos + 9 + length])
         elif op in (OP_SCHEMA, OP_CHANNEL):
             state.register(op, buf[pos + 9 : pos + 9 + length])
         pos += 9 + length
