@@ -88,3 +88,21 @@ def test_map_alignment_recovers_any_rigid_motion(surveyed, phi, tx, ty) -> None:
     assert al.rms < 1e-9 * max(1.0, np.abs(mapped).max())
     assert al.pairwise_max < 1e-9 * max(1.0, np.abs(mapped).max())
     assert math.isclose(math.remainder(al.rotation_deg + phi, 360.0), 0.0, abs_tol=1e-7)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(2, 5).flatmap(lambda n: arrays(float, (n, 2), elements=small)),
+       angle, coord, coord)  # fmt: skip
+def test_path_accuracy_is_invariant_under_rigid_motion(offsets, phi, tx, ty) -> None:
+    from isoplan.spec.metrics.path import path_accuracy
+
+    path = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])
+    s = np.linspace(-0.5, 7.5, 161)
+    base = np.column_stack([np.clip(s, None, 4.0), np.clip(s - 4.0, 0.0, None)])
+    runs = [base + [0.5 * dx, 0.5 * dy] * np.array([[1.0, 0.0]]) + [0.0, 0.2 * dy]
+            for dx, dy in offsets]  # fmt: skip
+    a = path_accuracy(path, runs, 0.5)
+    b = path_accuracy(motion(path, phi, tx, ty), [motion(r, phi, tx, ty) for r in runs], 0.5)
+    assert math.isclose(a.AT_p, b.AT_p, rel_tol=1e-9, abs_tol=1e-9)
+    assert math.isclose(a.RT_p, b.RT_p, rel_tol=1e-9, abs_tol=1e-9)
+    assert a.RT_p >= 0

@@ -160,12 +160,18 @@ def stations(command_path: np.ndarray, spacing: float) -> tuple[np.ndarray, np.n
     frac = (s - cum[seg]) / (cum[seg + 1] - cum[seg])
     pts = v[seg] + frac[:, None] * d[seg]
     tan = u[seg].copy()
-    at_vertex = np.isclose(s, cum[seg], rtol=0, atol=1e-9) & (seg > 0)
-    if at_vertex.any():
-        bis = u[seg[at_vertex] - 1] + u[seg[at_vertex]]
-        norm = np.hypot(*bis.T)
-        ok = norm > 1e-12  # a U-turn keeps the outgoing direction
-        tan[np.flatnonzero(at_vertex)[ok]] = bis[ok] / norm[ok, None]
+    tol = 1e-9 * max(1.0, float(cum[-1]))
+    for j in range(1, len(v) - 1):  # a station on a vertex: the vertex, the legs' bisector
+        on = np.abs(s - cum[j]) <= tol
+        if not on.any():
+            continue
+        pts[on] = v[j]
+        bis = u[j - 1] + u[j]
+        norm = float(np.hypot(*bis))
+        if norm > 1e-12:  # a U-turn keeps the outgoing direction
+            tan[on] = bis / norm
+        else:
+            tan[on] = u[j]
     return pts, tan
 
 
