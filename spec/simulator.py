@@ -73,6 +73,11 @@ class RobotProfile(_Strict):
         0.5, gt=0, description="deg, the estimated heading error at which a stop goal is reached."
     )
     lookahead: Metres = Field(0.4, gt=0, description="m, pure-pursuit look-ahead distance.")
+    lookahead_time: Seconds = Field(
+        0.8,
+        ge=0,
+        description="s; the look-ahead is at least this times the current speed.",
+    )
     heading_gain: float = Field(
         2.5, gt=0, description="1/s, proportional gain of in-place rotation and final approach."
     )

@@ -757,7 +757,8 @@ class RobotCore:
         v = max(v, prof.creep_speed)
         # Pure pursuit on the route: look-ahead point beyond the projection onto the segment.
         proj = max(0.0, min(seg, (xe - ax) * ux + (ye - ay) * uy))
-        look = prof.lookahead
+        # Look-ahead grows with speed (stable pure pursuit despite the motor lag).
+        look = max(prof.lookahead, prof.lookahead_time * max(self.ve, 0.0))
         target_along = proj + look
         if target_along <= seg or stop:
             # Into a stop goal the look-ahead runs on along the segment's line, so the
