@@ -118,3 +118,14 @@ def test_evaluate_clause_8() -> None:
     assert ms["AT_p"].value == pytest.approx(math.sqrt(2) * 0.225, abs=1e-9)
     assert ms["RT_p"].n == 3 and ms["RT_p"].ci_low is not None
     assert all(m.unit in ("m", "deg") and m.version == "8-1" for m in ms.values())
+
+
+def test_heading_beyond_a_corner_refers_to_the_incoming_leg_whatever_the_rounding() -> None:
+    # outside the corner (4, 0) the vertex is the closest point of both legs: an exact tie
+    samples = np.array([[4.64059207, -0.78922732, 0.0], [4.27708885, -0.24697575, 0.0]])
+    for phi in (0.0, 172.796, 95.807, 332.471):  # rotations where rounding picks either leg
+        c, s = math.cos(math.radians(phi)), math.sin(math.radians(phi))
+        rot = np.array([[c, s], [-s, c]])
+        moved = np.column_stack([samples[:, :2] @ rot + [1.0, 32.0], samples[:, 2] + phi])
+        r = path_deviation(L_PATH @ rot + [1.0, 32.0], moved)
+        assert r.heading_error == pytest.approx([0.0, 0.0], abs=1e-9), phi

@@ -66,8 +66,19 @@ class PathDeviation:
 
     @cached_property
     def arc_length(self) -> np.ndarray:
-        return _arc_length(self._path, closest_on_segments(self._points, self._path[:-1],
-                                                           self._path[1:]))  # fmt: skip
+        return _arc_length(self._path, polyline_closest(self._path, self._points))
+
+
+def polyline_closest(path: np.ndarray, points: np.ndarray) -> Closest:
+    """:func:`closest_on_segments` on a polyline, a closest point on a shared vertex always
+    attributed to the earlier segment (its end), however rounding broke the exact tie."""
+    close = closest_on_segments(points, path[:-1], path[1:])
+    at_start = (close.u == 0.0) & (close.segment > 0)
+    return Closest(
+        close.distance,
+        np.where(at_start, close.segment - 1, close.segment),
+        np.where(at_start, 1.0, close.u),
+    )
 
 
 def _arc_length(path: np.ndarray, close: Closest) -> np.ndarray:
@@ -107,7 +118,7 @@ def path_deviation(command_path: np.ndarray, trajectory: np.ndarray) -> PathDevi
     hmax = hmean = hrms = None
     extra = {}
     if p.shape[1] == 3:
-        close = closest_on_segments(p, v[:-1], v[1:])
+        close = polyline_closest(v, p[:, :2])
         d = close.distance
         seg_dir = np.degrees(np.arctan2(*np.diff(v, axis=0).T[::-1]))
         heading = recast_deg(p[:, 2] - seg_dir[close.segment])
