@@ -222,9 +222,16 @@ def decode_grid(msg: Any) -> OccupancyGrid:
     origin: Pose2 = _planar(info.origin)
     return OccupancyGrid(
         data=data.reshape(int(info.height), int(info.width)).copy(),
-        resolution=float(info.resolution),
+        resolution=_shortest_float32(info.resolution),
         origin=origin,
     )
+
+
+def _shortest_float32(value: float) -> float:
+    """``MapMetaData.resolution`` is float32: 0.05 arrives as 0.0500000007. Take the shortest
+    decimal that rounds to the same float32 (0.05), i.e. the value the writer most likely
+    meant, so that a map round-trips through a bag unchanged."""
+    return float(str(np.float32(value)))
 
 
 def decode_string(msg: Any) -> str:

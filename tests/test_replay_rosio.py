@@ -45,7 +45,7 @@ def test_occupancy_grid_round_trip_keeps_row_order() -> None:
     assert (msg.info.width, msg.info.height) == (4, 3)
     back = rosio.decode_grid(msg)
     np.testing.assert_array_equal(back.data, data)
-    assert back.resolution == pytest.approx(0.05)
+    assert back.resolution == 0.05  # float32 on the wire, restored to the decimal meant
     assert back.origin == pytest.approx((-1.0, 2.0, 0.0))
 
 

@@ -66,12 +66,13 @@ def _map(trial: Trial, seg: Segment) -> Any:
 
 
 def _termination(trial: Trial, seg: Segment, gt: np.ndarray, events: tuple[Event, ...], duration: float) -> str:  # fmt: skip
-    """The recorded termination, else derived: robot abort, time limit, goal reached, stopped."""
+    """The recorded termination, else derived: robot abort, time limit (a segment as long as
+    the limit: the robot was stopped there), goal reached, stopped."""
     if seg.marker.get("termination"):
         return str(seg.marker["termination"])
     if any(e.kind == "aborted_by_robot" for e in events):
         return "aborted_by_robot"
-    if duration > trial.time_limit:
+    if duration >= trial.time_limit:
         return "time_limit"
     goal = trial.command_poses[-1] if trial.command_poses else trial.start
     reached = math.hypot(gt[-1, 1] - goal[0], gt[-1, 2] - goal[1]) <= trial.goal_tolerance
