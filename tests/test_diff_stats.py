@@ -89,6 +89,7 @@ def test_classify_by_samples_unit_and_name() -> None:
 def test_too_few_samples_give_no_test() -> None:
     assert compare_samples("location", [0.1], [0.2, 0.3]) is None
     assert compare_samples("rate", [], [1.0]) is None
+    assert compare_samples("spread", [0.1, 0.2], [0.1, 0.5, 0.9]) is None  # needs 3 a side
     assert compare_samples("location", [0.1, math.nan, None], [0.2, 0.3]) is None  # type: ignore[list-item]
 
 

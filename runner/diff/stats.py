@@ -17,9 +17,10 @@ chance. scipy is imported inside the functions (it is not on the CLI's import pa
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import warnings
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from isoplan.spec.errors import UsageError
@@ -70,17 +71,19 @@ def compare_samples(
 ) -> TestResult | None:
     """Run the test of ``kind`` on samples ``a`` and ``b``; None when it is undefined.
 
-    Undefined means too few samples: fewer than one per side for a rate, fewer than two per
-    side otherwise. NaN samples (a trial without a value) are dropped first.
+    Undefined means too few samples: fewer than one per side for a rate, fewer than three
+    per side for a spread (with two samples both absolute deviations from the median are
+    equal, so the test cannot see any scatter), fewer than two otherwise. NaN samples (a
+    trial without a value) are dropped first.
     """
     xa = _clean(a)
     xb = _clean(b)
     if kind == "rate":
         return fisher_rates(xa, xb) if xa.size and xb.size else None
+    if kind == "spread":
+        return brown_forsythe(xa, xb) if xa.size >= 3 and xb.size >= 3 else None
     if xa.size < 2 or xb.size < 2:
         return None
-    if kind == "spread":
-        return brown_forsythe(xa, xb)
     if method == "welch":
         return welch(xa, xb)
     if method == "mannwhitney":
@@ -94,7 +97,7 @@ def welch(a: np.ndarray, b: np.ndarray) -> TestResult:
         return _degenerate("welch", a, b)
     from scipy import stats
 
-    res = stats.ttest_ind(a, b, equal_var=False)
+    res = _quiet(lambda: stats.ttest_ind(a, b, equal_var=False))
     return TestResult("welch", float(res.statistic), float(res.pvalue))
 
 
@@ -104,7 +107,7 @@ def mann_whitney(a: np.ndarray, b: np.ndarray) -> TestResult:
         return _degenerate("mannwhitney", a, b)
     from scipy import stats
 
-    res = stats.mannwhitneyu(a, b, alternative="two-sided")
+    res = _quiet(lambda: stats.mannwhitneyu(a, b, alternative="two-sided"))
     return TestResult("mannwhitney", float(res.statistic), float(res.pvalue))
 
 
@@ -116,7 +119,7 @@ def brown_forsythe(a: np.ndarray, b: np.ndarray) -> TestResult:
         return _degenerate("brown_forsythe", da, db)
     from scipy import stats
 
-    res = stats.levene(a, b, center="median")
+    res = _quiet(lambda: stats.levene(a, b, center="median"))
     return TestResult("brown_forsythe", float(res.statistic), float(res.pvalue))
 
 
@@ -140,6 +143,14 @@ def holm(p_values: Sequence[float | None]) -> list[float | None]:
         running = max(running, min(1.0, (m - rank) * p))
         adjusted[i] = running
     return adjusted
+
+
+def _quiet(call: Callable[[], object]) -> Any:
+    """Run a scipy test without its precision warnings for nearly identical samples (the
+    p-value still says what the data say; the CLI must not print library warnings)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return call()
 
 
 def _clean(values: Sequence[float]) -> np.ndarray:
