@@ -145,3 +145,25 @@ def test_report_command_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str
     synthetic_run(db)
     assert main(["report", "last", "--store", str(db), "--out", str(blocker / "sub")]) == 2
     assert "cannot write the report" in capsys.readouterr().err
+
+
+def test_interrupted_run_lists_the_trials_not_run(tmp_path: Path) -> None:
+    from isoplan.runner.outcomes import Outcome, TrialResult
+    from isoplan.runner.store import now
+    from test_report_synthetic import PLAN, evaluate_all, pose_pairs
+
+    pairs = pose_pairs(0, 0.0)
+    text = json.dumps(PLAN)
+    with Store(tmp_path / "i.db") as store:
+        rid = store.create_run(trials=[t for t, _ in pairs], plan_text=text, plan_json=text,
+                               plan_hash="h", backend="synthetic",
+                               options={"defaults_used": []})  # fmt: skip
+        for trial, record in pairs[:12]:
+            store.store_trial(rid, TrialResult(trial, Outcome.COMPLETED, "", now(), now(), record))
+        store.store_metrics(rid, evaluate_all(pairs[:12]))
+        store.finish_run(rid, "interrupted")
+    report = load_report(rid, tmp_path / "i.db")
+    pending = [t for t in report.excluded if t.outcome == "pending"]
+    assert len(pending) == len(pairs) - 12
+    assert all("not run" in t.reason for t in pending)
+    jsonschema.validate(report.to_json(), REPORT_SCHEMA)

@@ -121,7 +121,7 @@ def _trial_row(row: Any) -> TrialRow:
         repetition=int(row.repetition),
         seed=int(row.seed),
         outcome=str(row.outcome or "pending"),
-        reason=str(row.reason or ""),
+        reason=str(row.reason or ("" if row.outcome else "not run: the run stopped before it")),
         attempts=int(row.attempts or 0),
     )
 
