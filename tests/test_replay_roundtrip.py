@@ -41,7 +41,17 @@ def _metric_diffs(live: list, replayed: list) -> list[str]:
     return out
 
 
-@pytest.mark.parametrize("plan", ["pose.yaml", "obstacle_avoidance.yaml"])
+@pytest.mark.parametrize(
+    "plan",
+    [
+        "pose.yaml",
+        "obstacle_detection.yaml",
+        "obstacle_avoidance.yaml",
+        "path_deviation.yaml",
+        "narrow_passage.yaml",
+        "mapping.yaml",
+    ],
+)
 def test_drake_run_replays_to_identical_metrics(tmp_path: Path, plan: str) -> None:
     pytest.importorskip("pydrake")
     live_store, replay_store = tmp_path / "live.db", tmp_path / "replay.db"
@@ -52,7 +62,6 @@ def test_drake_run_replays_to_identical_metrics(tmp_path: Path, plan: str) -> No
     with Store(str(live_store)) as live_db, Store(str(replay_store)) as replay_db:
         live_rows = {r.trial_id: r.outcome for r in live_db.trials(live_id)}
         assert {r.trial_id: r.outcome for r in replay_db.trials(replay_id)} == live_rows
-        off_grid = 0
         for trial_id in live_rows:
             a, b = live_db.record(live_id, trial_id), replay_db.record(replay_id, trial_id)
             if a is None:
@@ -60,15 +69,6 @@ def test_drake_run_replays_to_identical_metrics(tmp_path: Path, plan: str) -> No
                 continue
             np.testing.assert_allclose(b.ground_truth[:, :3], a.ground_truth[:, :3], rtol=0, atol=1e-9)  # fmt: skip
             assert b.events == a.events and b.termination == a.termination
-            t = a.ground_truth[:, 0]
-            off_grid += int((t != np.round(t * 1e9) / 1e9).any())
         live, replayed = live_db.metrics(live_id), replay_db.metrics(replay_id)
     assert live, "the drake run computed no metrics"
-    diffs = _metric_diffs(live, replayed)
-    if diffs and off_grid:
-        # A bag stores ns stamps; drake's accumulated float times (0.30000000000000004)
-        # come back as the nearest double of the ns value, which moves samples lying
-        # exactly on a standstill/averaging window edge. Fix: the drake backend emits
-        # t = round(t * 1e9) / 1e9 (see docs/replay.md, "Round trip").
-        pytest.xfail(f"{off_grid} drake records have times off the ns grid: {diffs[:3]}")
-    assert diffs == []
+    assert _metric_diffs(live, replayed) == []
