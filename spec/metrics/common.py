@@ -329,8 +329,12 @@ def rate_metric(
 def recast_deg(angle: np.ndarray | float) -> np.ndarray:
     """Wrap angles (deg) into (-180, +180] (ISO 18646-2 5.2: the recast of o_j - o_c)."""
     a = np.asarray(angle, dtype=float)
-    r = np.remainder(a + 180.0, 360.0) - 180.0  # [-180, 180)
-    return np.where(r == -180.0, 180.0, r)
+    r = np.asarray(a - 360.0 * np.rint(a / 360.0))  # [-180, 180], a whole number of turns off
+    if r.ndim == 0:
+        return np.asarray(r + 360.0 if r <= -180.0 else r - 360.0 if r > 180.0 else r)
+    r[r <= -180.0] += 360.0
+    r[r > 180.0] -= 360.0
+    return r
 
 
 def keep(metrics: Sequence[Metric | None]) -> list[Metric]:

@@ -65,7 +65,7 @@ def _nearest_squared(
     w = np.empty(size, dtype=complex)
     tmp, sq = np.empty(size), np.empty(size)
     block = np.empty((nseg, size)) if track else None
-    cols = np.arange(size)
+    mask = np.empty(size, dtype=bool)
     for lo in range(0, n, size):
         z = z_all[lo : lo + size]
         k = z.size
@@ -87,9 +87,12 @@ def _nearest_squared(
                 else:
                     np.minimum(best[lo : lo + k], d2, out=best[lo : lo + k])
         if block is not None and seg is not None:
-            win = block[:, :k].argmin(axis=0)
-            seg[lo : lo + k] = win
-            best[lo : lo + k] = block[win, cols[:k]]
+            bd, bs = best[lo : lo + k], seg[lo : lo + k]
+            np.minimum.reduce(block[:, :k], axis=0, out=bd)
+            hit = mask[:k]
+            for s in range(nseg - 1, -1, -1):  # descending: the lowest index wins a tie
+                np.equal(block[s, :k], bd, out=hit)
+                np.copyto(bs, s, where=hit)
     return best, seg
 
 
