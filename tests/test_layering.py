@@ -61,11 +61,12 @@ def test_validate_path_imports_no_heavy_package(tmp_path: Path) -> None:
         "from isoplan.runner.cli import main\n"
         f"rc = main(['validate', {str(ROOT / 'plans' / 'full.yaml')!r}])\n"
         f"heavy = sorted(m for m in sys.modules if m.split('.')[0] in {HEAVY!r})\n"
-        "print(rc, heavy)\n"
+        "print('RESULT', rc, heavy)\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, check=True
     )
-    rc, heavy = out.stdout.strip().split(" ", 1)
+    last = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")][-1]
+    _, rc, heavy = last.split(" ", 2)
     assert heavy == "[]", out.stdout
     assert rc in {"0", "1"}, out.stdout + out.stderr
