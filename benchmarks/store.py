@@ -2,7 +2,8 @@
 
 Run: ``/work/venv/bin/python benchmarks/store.py [TRIALS] [SAMPLES]`` (default 200 trials
 of 3000 ground-truth + 1500 odometry samples: a 30 s trial at 100 Hz / 50 Hz).
-Each trial is one transaction with ``synchronous=FULL`` (an fsync per trial).
+Each trial is one transaction with ``synchronous=FULL`` (an fsync per trial). Then the
+runner's own overhead per trial: the execution loop on the fake backend.
 """
 
 from __future__ import annotations
@@ -64,5 +65,26 @@ def main(n: int = 200, samples: int = 3000) -> None:
     print(f"bag write  : {n / bag_s:8.1f} trials/s  ({bag_s / n * 1e3:.2f} ms/trial), {bag_size / n / 1024:.1f} KiB/trial")  # fmt: skip
 
 
+def loop_overhead(n: int = 300) -> None:
+    """Trials per second of the whole loop on the fake backend (51-sample records)."""
+    from isoplan.backends.base import BackendOptions
+    from isoplan.runner.execute import BackendFactory, RunSettings, run_schedule
+
+    for jobs, with_bag in ((1, False), (1, True), (2, True)):
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "loop.db"
+            with Store(path) as store:
+                rid = store.create_run(trials=make_schedule(n), plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
+                bag = RunBag(segment_path(path, rid), now()) if with_bag else None
+                factory = BackendFactory("fakes:FakeBackend", BackendOptions(plan=None))
+                t0 = time.perf_counter()
+                run_schedule(store, rid, factory, RunSettings(jobs=jobs), evaluator=lambda pairs: [], bag=bag)  # fmt: skip
+                wall = time.perf_counter() - t0
+                if bag is not None:
+                    bag.close()
+        print(f"loop, jobs {jobs}, bag {'on ' if with_bag else 'off'}: {n / wall:7.1f} trials/s ({wall / n * 1e3:.2f} ms/trial, worker start-up included)")  # fmt: skip
+
+
 if __name__ == "__main__":
     main(*(int(a) for a in sys.argv[1:3]))
+    loop_overhead()
