@@ -212,3 +212,26 @@ def test_cli_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str
     bad.write_text('{"schema": "other"}', encoding="utf-8")
     assert main(["diff", str(bad), run, "--store", str(db)]) == 2
     assert "expected 'isoplan-report'" in capsys.readouterr().err
+
+
+def _versioned(report: ReportData, version: str, name: str | None = None) -> ReportData:
+    """The report with the definition version of every metric (or of one name) set."""
+    section = report.clauses[0]
+    metrics = tuple(
+        MetricRow(**{**vars(m), "version": version}) if name in (None, m.name) else m
+        for m in section.metrics
+    )
+    return ReportData(
+        report.provenance, report.plan, (ClauseSection(**{**vars(section), "metrics": metrics}),)
+    )
+
+
+def test_other_metric_definition_is_not_comparable() -> None:
+    a = _versioned(synthetic_report(1), "5.2-1")
+    b = _versioned(_versioned(synthetic_report(2, {("straight/none", "A_p"): 0.01}), "5.2-1"),
+                   "5.2-2", "A_p")  # fmt: skip
+    diff = diff_reports(a, b)
+    marks = {(r.configuration, r.metric): r.mark for r in diff.rows}
+    assert marks[("straight/none", "A_p")] == "not_comparable"
+    assert marks[("straight/none", "R_p")] == "unchanged"
+    assert diff.regressions == ()

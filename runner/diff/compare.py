@@ -30,6 +30,7 @@ Mark = Literal[
     "untested",
     "only_a",
     "only_b",
+    "not_comparable",
 ]
 MARKS: dict[str, str] = {
     "regression": "worse, significant and beyond its threshold",
@@ -40,6 +41,7 @@ MARKS: dict[str, str] = {
     "untested": "too few samples for a test",
     "only_a": "only in run A",
     "only_b": "only in run B",
+    "not_comparable": "computed by different versions of the metric definition",
 }
 
 
@@ -162,8 +164,16 @@ def comparability(a: ReportData, b: ReportData) -> Comparability:
             )
     if a.provenance.robot != b.provenance.robot:
         warnings.append(f"different robot: {a.provenance.robot!r} vs {b.provenance.robot!r}")
-    if a.provenance.backend != b.provenance.backend:
-        warnings.append(f"different backend: {a.provenance.backend} vs {b.provenance.backend}")
+    pa, pb = a.provenance, b.provenance
+    if (pa.backend, pa.backend_version) != (pb.backend, pb.backend_version):
+        warnings.append(
+            f"different backend: {pa.backend} {pa.backend_version} vs {pb.backend} {pb.backend_version}"
+        )
+    if pa.isoplan_version != pb.isoplan_version:
+        warnings.append(
+            f"different isoplan version: {pa.isoplan_version} vs {pb.isoplan_version} "
+            "(metric definitions may differ; see each metric's version)"
+        )
     return Comparability(same_plan, not problems, tuple(problems), tuple(warnings))
 
 
@@ -300,13 +310,19 @@ def _measure(
         "threshold_text": threshold.text if threshold else "",
         "threshold_source": threshold.source if threshold else "",
         "present": (ma is not None, mb is not None),
+        "same_definition": not (
+            ma and mb and ma.version and mb.version and ma.version != mb.version
+        ),
     }
 
 
 def _mark(p: dict[str, Any], p_adj: float | None, alpha: float) -> DiffRow:
     present = p.pop("present")
+    same_definition = p.pop("same_definition")
     mark: Mark
-    if not present[1]:
+    if not same_definition:
+        mark = "not_comparable"
+    elif not present[1]:
         mark = "only_a"
     elif not present[0]:
         mark = "only_b"

@@ -21,6 +21,7 @@ SYMBOL = {
     "untested": "? untested",
     "only_a": "only in A",
     "only_b": "only in B",
+    "not_comparable": "≠ definition",
 }
 STYLE = {"regression": "bold red", "improvement": "green", "changed": "yellow"}
 
