@@ -26,20 +26,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from isoplan.backends.drake.lidar import Lidar
+from isoplan.backends.drake.localisation import TWO_PI, PoseEKF, wrap
 from isoplan.backends.drake.noise import NormalStream, streams
+from isoplan.backends.drake.obstacles import ObstacleMemory
 from isoplan.backends.drake.robot import SimSetup
 from isoplan.backends.drake.world import World, points_in_rectangles
 from isoplan.spec.trial import Event, Pose2
-
-TWO_PI = 2.0 * math.pi
-
-
-def wrap(a: float) -> float:
-    """Angle wrapped into (-pi, pi]."""
-    a = math.fmod(a + math.pi, TWO_PI)
-    if a <= 0.0:
-        a += TWO_PI
-    return a - math.pi
 
 
 @dataclass(frozen=True)
@@ -180,9 +172,14 @@ class RobotCore:
         self.enc_l = 0
         self.enc_r = 0
         # Estimate (EKF): starts where the robot is told it stands (P0).
-        self.xe, self.ye, self.the = x0, y0, th0
-        pv = s.placement_error**2
-        self.P = [pv, 0.0, 0.0, pv, 0.0, math.radians(s.placement_yaw_error) ** 2]
+        self.est = PoseEKF(
+            x0,
+            y0,
+            th0,
+            s.placement_error,
+            math.radians(s.placement_yaw_error),
+            self.gyro_sd * self.dt,
+        )
         self.ve = 0.0
         self.ome = 0.0
         self.turning = False
@@ -215,10 +212,8 @@ class RobotCore:
         )
         self.lidar_on = (not self.cut.empty) or bool(self.landmarks) or self.behaviour.mapping
         self.last_scan: np.ndarray | None = None
-        self.hit_points = np.zeros((0, 2))
-        self.shadow_points = np.zeros((0, 2))
+        self.memory = ObstacleMemory(s.shadow_depth)
         self.obstacle_gap = math.inf
-        self._known_keys: set[tuple[int, int]] = set()
 
         # Mission.
         self.route: list[Waypoint] = []
@@ -239,6 +234,21 @@ class RobotCore:
         self.rec = Recorder()
         self._record_ground_truth(0.0, self.x, self.y, self.th)
         self.rec.odometry.append((0.0, self.xe, self.ye, math.degrees(self.the)))
+
+    @property
+    def xe(self) -> float:
+        """Estimated x (m)."""
+        return self.est.x
+
+    @property
+    def ye(self) -> float:
+        """Estimated y (m)."""
+        return self.est.y
+
+    @property
+    def the(self) -> float:
+        """Estimated heading (rad)."""
+        return self.est.th
 
     # ----------------------------------------------------------------- mission
     def set_route(self, route: list[Waypoint], *, final: Waypoint | None = None) -> None:
@@ -359,7 +369,7 @@ class RobotCore:
         ds = 0.5 * ((el - self.enc_l) + (er - self.enc_r)) * self._m_per_tick
         self.enc_l, self.enc_r = el, er
         dth = (om + self.gyro_bias + self.gyro_sd * s2) * dt
-        self._predict(ds, dth)
+        self.est.predict(ds, dth)
         # Speed estimates filtered over ~0.1 s (single encoder ticks are 0.1 mm).
         self.ve += self._f_speed * (ds / dt - self.ve)
         self.ome += self._f_speed * (dth / dt - self.ome)
@@ -377,30 +387,6 @@ class RobotCore:
         self.gt_next = t + self.gt_period
 
     # ----------------------------------------------------------------- localisation
-    def _predict(self, ds: float, dth: float) -> None:
-        mid = self.the + 0.5 * dth
-        c, s = math.cos(mid), math.sin(mid)
-        self.xe += ds * c
-        self.ye += ds * s
-        self.the = wrap(self.the + dth)
-        if ds == 0.0 and dth == 0.0:
-            return
-        # P = F P F' + Q, F = [[1,0,-ds s],[0,1,ds c],[0,0,1]]; P packed (xx,xy,xt,yy,yt,tt).
-        pxx, pxy, pxt, pyy, pyt, ptt = self.P
-        a, b = -ds * s, ds * c
-        nxt = pxt + a * ptt
-        nyt = pyt + b * ptt
-        qd = (0.01 * ds) ** 2 + 1e-9
-        qt = (0.002 * dth) ** 2 + (self.gyro_sd * self.dt) ** 2
-        self.P = [
-            pxx + 2 * a * pxt + a * a * ptt + qd * c * c,
-            pxy + a * pyt + b * pxt + a * b * ptt + qd * c * s,
-            nxt,
-            pyy + 2 * b * pyt + b * b * ptt + qd * s * s,
-            nyt,
-            ptt + qt,
-        ]
-
     def _landmark_update(self, ranges: np.ndarray) -> None:
         """Range-bearing EKF updates from the nearest visible landmarks (at most 4)."""
         prof = self.profile
@@ -434,42 +420,7 @@ class RobotCore:
             nz = self._landmark_noise.row()
             z_r = rng + prof.landmark_bias + sr * nz[0]
             z_b = bearing + sb * nz[1]
-            self._ekf_range_bearing(lx, ly, z_r, z_b, sr, sb)
-
-    def _ekf_range_bearing(
-        self, lx: float, ly: float, z_r: float, z_b: float, sr: float, sb: float
-    ) -> None:
-        dx, dy = lx - self.xe, ly - self.ye
-        q = dx * dx + dy * dy
-        r = math.sqrt(q)
-        if r < 1e-6:
-            return
-        hr = (-dx / r, -dy / r, 0.0)
-        hb = (dy / q, -dx / q, -1.0)
-        pxx, pxy, pxt, pyy, pyt, ptt = self.P
-        P = ((pxx, pxy, pxt), (pxy, pyy, pyt), (pxt, pyt, ptt))
-        ph_r = [P[i][0] * hr[0] + P[i][1] * hr[1] + P[i][2] * hr[2] for i in range(3)]
-        ph_b = [P[i][0] * hb[0] + P[i][1] * hb[1] + P[i][2] * hb[2] for i in range(3)]
-        s11 = hr[0] * ph_r[0] + hr[1] * ph_r[1] + hr[2] * ph_r[2] + max(sr, 1e-4) ** 2
-        s12 = hr[0] * ph_b[0] + hr[1] * ph_b[1] + hr[2] * ph_b[2]
-        s22 = hb[0] * ph_b[0] + hb[1] * ph_b[1] + hb[2] * ph_b[2] + max(sb, 1e-5) ** 2
-        det = s11 * s22 - s12 * s12
-        if det <= 0:
-            return
-        i11, i12, i22 = s22 / det, -s12 / det, s11 / det
-        innov_r = z_r - r
-        innov_b = wrap(z_b - wrap(math.atan2(dy, dx) - self.the))
-        if innov_r * innov_r * i11 + 2 * innov_r * innov_b * i12 + innov_b * innov_b * i22 > 25.0:
-            return  # gate: reject outliers (5-sigma)
-        K = [(ph_r[i] * i11 + ph_b[i] * i12, ph_r[i] * i12 + ph_b[i] * i22) for i in range(3)]
-        self.xe += K[0][0] * innov_r + K[0][1] * innov_b
-        self.ye += K[1][0] * innov_r + K[1][1] * innov_b
-        self.the = wrap(self.the + K[2][0] * innov_r + K[2][1] * innov_b)
-        # P = P - K S K' = P - K (H P)
-        new = [
-            [P[i][j] - K[i][0] * ph_r[j] - K[i][1] * ph_b[j] for j in range(3)] for i in range(3)
-        ]
-        self.P = [new[0][0], new[0][1], new[0][2], new[1][1], new[1][2], new[2][2]]
+            self.est.update_range_bearing(lx, ly, z_r, z_b, sr, sb)
 
     # ----------------------------------------------------------------- perception
     def _perceive(self, landmarks_due: bool) -> None:
@@ -483,15 +434,20 @@ class RobotCore:
         b = self.behaviour
         if b.watch or b.replan or b.plan_at_start or b.mapping:
             pts = self.lidar.points(ranges, self.xe, self.ye, self.the)
-            if (b.replan or b.plan_at_start) and len(self.hit_points):
-                kp = self.hit_points
-                d2 = (kp[:, 0] - self.xe) ** 2 + (kp[:, 1] - self.ye) ** 2
-                self.obstacle_gap = math.sqrt(float(d2.min())) - 0.5 * math.hypot(
-                    self.length, self.width
-                )
+            learned = 0
             if b.replan or b.plan_at_start:
-                self._clear_shadows(ranges)
-            learned = (b.replan or b.plan_at_start) and self._remember(pts)
+                mem = self.memory
+                self.obstacle_gap = mem.gap(
+                    self.xe, self.ye, 0.5 * math.hypot(self.length, self.width)
+                )
+                mem.clear_seen(
+                    ranges,
+                    self.lidar.angles,
+                    (self.xe, self.ye, self.the),
+                    full_circle=self.settings.lidar.field_of_view >= 360.0,
+                    max_range=self.settings.lidar.range,
+                )
+                learned = mem.remember(pts, self.xe, self.ye)
             if learned and b.replan and self.phase == "drive" and self._route_blocked():
                 self._halt("obstacle")  # stop, then replan from rest with what is known
             if b.mapping and self.mapper is not None:
@@ -510,52 +466,10 @@ class RobotCore:
         hit = points_in_rectangles(kp, poses, self.length / 2.0 + infl, self.width / 2.0 + infl)
         return bool(hit[3:].any())
 
-    def _remember(self, pts: np.ndarray) -> int:
-        """Add new obstacle points (2 cm cells) to what the planner knows; returns how many."""
-        if not len(pts):
-            return 0
-        keys = np.floor(pts / 0.02).astype(np.int64)
-        new = []
-        for i, key in enumerate(map(tuple, keys.tolist())):
-            if key not in self._known_keys:
-                self._known_keys.add(key)
-                new.append(i)
-        if new:
-            fresh = pts[new]
-            # What lies behind a return is unknown: remember a shadow of `shadow_depth`
-            # behind it (along the beam) so plans do not cut through unseen obstacle parts.
-            ray = fresh - np.array([self.xe, self.ye])
-            ray /= np.maximum(np.hypot(ray[:, 0], ray[:, 1]), 1e-9)[:, None]
-            depth = self.settings.shadow_depth
-            steps = np.arange(0.1, depth + 1e-9, 0.1) if depth > 0 else np.zeros(0)
-            self.hit_points = np.vstack([self.hit_points, fresh])
-            self.shadow_points = np.vstack([self.shadow_points, *(fresh + k * ray for k in steps)])
-        return len(new)
-
     @property
     def known_points(self) -> np.ndarray:
-        """Obstacle points the planner avoids: LiDAR returns and their unseen shadows."""
-        return np.vstack([self.hit_points, self.shadow_points])
-
-    def _clear_shadows(self, ranges: np.ndarray) -> None:
-        """Forget shadow points that a beam of this scan has now seen to be free."""
-        sp = self.shadow_points
-        if not len(sp):
-            return
-        angles = self.lidar.angles
-        n = len(angles)
-        dx, dy = sp[:, 0] - self.xe, sp[:, 1] - self.ye
-        r = np.hypot(dx, dy)
-        bearing = np.arctan2(dy, dx) - self.the
-        bearing = (bearing + math.pi) % TWO_PI - math.pi
-        idx = np.rint((bearing - angles[0]) / (angles[1] - angles[0])).astype(np.int64)
-        if self.settings.lidar.field_of_view >= 360.0:
-            idx %= n
-        inside = (idx >= 0) & (idx < n) & (r < self.settings.lidar.range)
-        beam = np.where(inside, ranges[np.clip(idx, 0, n - 1)], -np.inf)
-        seen_free = inside & (beam > r + 0.05)
-        if seen_free.any():
-            self.shadow_points = sp[~seen_free]
+        """Obstacle points the planner avoids (returns and their shadows)."""
+        return self.memory.points
 
     def _watch(self, pts: np.ndarray) -> None:
         """Stop when a LiDAR return enters the path envelope ahead (clause 6)."""
