@@ -411,6 +411,11 @@ def _serial(
     controller: StopController,
     observer: Observer,
 ) -> Iterator[TrialResult]:
+    def prompt(trial: Trial, attempt: int) -> list[Confirmation]:
+        # nothing runs yet while the operator is asked: the first Ctrl-C abandons the trial
+        with controller.interruptible(immediate=True):
+            return confirm(trial, attempt)
+
     backend = factory()
     try:
         _open(backend)
@@ -420,7 +425,7 @@ def _serial(
             observer.trial_started(trial)
             with controller.interruptible():
                 result, backend = execute_trial(
-                    backend, trial, settings, confirm, restart=lambda: _open(factory())
+                    backend, trial, settings, prompt, restart=lambda: _open(factory())
                 )
             yield result
     finally:

@@ -211,3 +211,24 @@ def test_unknown_pending_backend_error_leaves_trials_pending(tmp_path: Path) -> 
         _run(tmp_path, make_schedule(2), _factory(target="fakes:NoSuchBackend"))
     with Store(tmp_path / "s.db") as store:
         assert store.counts(store.resolve("last")) == {"pending": 2}
+
+
+def test_ctrl_c_at_an_operator_prompt_abandons_the_trial_at_once(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    trials = [make_trial(i, setup_steps=("place the robot at P0",)) for i in range(3)]
+    answers = iter([""])
+
+    def read(prompt: str) -> str:
+        try:
+            return next(answers)
+        except StopIteration:
+            os.kill(os.getpid(), signal.SIGINT)  # the operator presses Ctrl-C once
+            raise AssertionError("the prompt was not abandoned") from None
+
+    confirm = TerminalConfirmer(io.StringIO(), read=read)
+    with StopController() as controller:
+        store, rid, summary, _ = _run(tmp_path, trials, _factory(target="fakes:FakeOperatorBackend"), confirm=confirm, controller=controller)  # fmt: skip
+    assert summary.status == "interrupted"
+    assert store.counts(rid) == {"completed": 1, "pending": 2}
