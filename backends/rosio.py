@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -30,10 +31,12 @@ OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 STRING = "std_msgs/msg/String"
 
 __all__ = [
+    "CONDITION_TOPICS",
     "ODOMETRY",
     "OCCUPANCY_GRID",
     "POSE_STAMPED",
     "STRING",
+    "ConditionTopic",
     "decode_grid",
     "decode_odometry",
     "decode_pose",
@@ -237,3 +240,40 @@ def _shortest_float32(value: float) -> float:
 def decode_string(msg: Any) -> str:
     """The text of a ``std_msgs/msg/String``."""
     return str(msg.data)
+
+
+# --- test conditions (ISO 18646-2 clause 4) -------------------------------------------
+
+
+@dataclass(frozen=True)
+class ConditionTopic:
+    """A lab-profile condition topic: its ROS type and the ``TrialRecord.conditions`` key.
+
+    ``RelativeHumidity`` and ``BatteryState`` carry fractions 0..1; isoplan records percent.
+    """
+
+    profile_key: str
+    """Attribute of ``LabProfile.topics``."""
+    msgtype: str
+    condition: str
+    field: str
+    scale: float
+
+    def value(self, msg: Any) -> float:
+        """The condition in isoplan's unit (degC, %, lx, %)."""
+        return float(getattr(msg, self.field)) * self.scale
+
+
+CONDITION_TOPICS: tuple[ConditionTopic, ...] = (
+    ConditionTopic(
+        "temperature", "sensor_msgs/msg/Temperature", "temperature_degC", "temperature", 1.0
+    ),  # fmt: skip
+    ConditionTopic(
+        "humidity", "sensor_msgs/msg/RelativeHumidity", "humidity_pct", "relative_humidity", 100.0
+    ),  # fmt: skip
+    ConditionTopic(
+        "illuminance", "sensor_msgs/msg/Illuminance", "illuminance_lx", "illuminance", 1.0
+    ),  # fmt: skip
+    ConditionTopic("battery", "sensor_msgs/msg/BatteryState", "battery_pct", "percentage", 100.0),
+)
+"""The sensor_msgs topics of clause-4 conditions (shared by the zenoh and replay backends)."""

@@ -289,6 +289,37 @@ def test_db3_bag_in_another_frame_with_a_namespace(tmp_path: Path) -> None:
         _backend(tmp_path / "bag", trials)  # default profile: the bag lacks vrpn_mocap/robot/pose
 
 
+def test_condition_topics_of_a_lab_bag(tmp_path: Path) -> None:
+    """Clause-4 conditions: the latest sample up to each trial's end, in isoplan's units."""
+    from isoplan.backends.zenoh.sensors import SENSORS
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    profile = LabProfile.model_validate({"topics": {"temperature": "hall/temperature", "battery": "robot/battery"}})  # fmt: skip
+    trials = [_trial(f"t{k}", k) for k in range(3)]
+    gt = _campaign()
+    ts = rosio.typestore()
+    sensors = {s.profile_key: s for s in SENSORS}
+    written = []  # (t, temperature, battery) of every condition sample
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        pose = w.add_connection("/vrpn_mocap/robot/pose", rosio.POSE_STAMPED, typestore=ts)
+        temp = w.add_connection("/hall/temperature", "sensor_msgs/msg/Temperature", typestore=ts)
+        batt = w.add_connection("/robot/battery", "sensor_msgs/msg/BatteryState", typestore=ts)
+        for k, (t, x, y, th) in enumerate(gt):
+            t_ns = int(T0 * 1e9) + round(t * 1e9)
+            w.write(pose, t_ns, rosio.serialize(rosio.pose_stamped(t_ns, x, y, th, "world")))
+            if k % 100 == 0:  # ~1 Hz: temperature rises 0.01 degC/s, battery drains 0.1 %/s
+                written.append((t, 20.0 + 0.01 * t, 90.0 - 0.1 * t))
+                w.write(temp, t_ns, ts.serialize_cdr(sensors["temperature"].build(20.0 + 0.01 * t, t_ns), "sensor_msgs/msg/Temperature"))  # fmt: skip
+                w.write(batt, t_ns, ts.serialize_cdr(sensors["battery"].build(90.0 - 0.1 * t, t_ns), "sensor_msgs/msg/BatteryState"))  # fmt: skip
+    backend = _backend(tmp_path / "bag", trials, profile)
+    for rec in _records(backend, trials):
+        end = rec.extras["replay"]["end_s"] - T0
+        _, temperature, battery = [w for w in written if w[0] <= end + 1e-6][-1]
+        assert rec.conditions["temperature_degC"] == pytest.approx(temperature, abs=1e-9)
+        assert rec.conditions["battery_pct"] == pytest.approx(battery, abs=1e-4)  # float32
+        assert set(rec.conditions) == {"temperature_degC", "battery_pct"}
+
+
 # --- isoplan's own run bag ------------------------------------------------------------
 
 

@@ -36,13 +36,17 @@ POSE_TYPES = {
 
 @dataclass(frozen=True)
 class BagTopics:
-    """Candidate topic names per field, first match wins (leading slash optional)."""
+    """Candidate topic names per field, first match wins (leading slash optional).
+
+    ``conditions``: condition key (``temperature_degC``, ...) -> candidate topics.
+    """
 
     ground_truth: tuple[str, ...]
     odom: tuple[str, ...] = ()
     map: tuple[str, ...] = ()
     markers: tuple[str, ...] = ("/isoplan/trial",)
     events: tuple[str, ...] = ("/isoplan/events",)
+    conditions: tuple[tuple[str, tuple[str, ...]], ...] = ()
 
 
 def is_bag(path: Path) -> bool:
@@ -81,9 +85,14 @@ def _read(reader: Any, path: Path, topics: BagTopics) -> Recording:
     for field, msgtype in (("map", rosio.OCCUPANCY_GRID), ("markers", rosio.STRING), ("events", rosio.STRING)):  # fmt: skip
         if chosen[field]:
             _expect(present, chosen[field], msgtype)
+    sensors = {c.condition: c for c in rosio.CONDITION_TOPICS}
+    for key, candidates in topics.conditions:
+        if (topic := _choose(present, candidates)) is not None:
+            _expect(present, topic, sensors[key].msgtype)
+            chosen[key] = topic
     rec = Recording(source=str(path), ground_truth=Track.empty())
     rec.topics = {f: t for f, t in chosen.items() if t is not None}
-    source = _Source(reader, path, present, gt_topic, list(rec.topics.values()), rec.notes)
+    source = _Source(reader, path, present, gt_topic, list(dict.fromkeys(rec.topics.values())), rec.notes)  # fmt: skip
     rec.ground_truth = source.track(gt_topic)
     if chosen["odom"]:
         rec.odometry = source.track(chosen["odom"])
@@ -92,6 +101,9 @@ def _read(reader: Any, path: Path, topics: BagTopics) -> Recording:
     for field in ("markers", "events"):
         if chosen[field]:
             setattr(rec, field, [Stamped(t, _json(m, chosen[field], t)) for t, m in source.messages(chosen[field])])  # fmt: skip
+    for key, sensor in sensors.items():
+        if chosen.get(key):
+            rec.conditions[key] = [Stamped(_stamp(m, t), sensor.value(m)) for t, m in source.messages(chosen[key])]  # fmt: skip
     return rec
 
 

@@ -12,7 +12,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from isoplan.spec.trial import OccupancyGrid
 
 
 @dataclass(frozen=True)
@@ -55,7 +54,7 @@ class Recording:
 
     ``markers`` are isoplan trial markers (decoded JSON dicts of ``/isoplan/trial``),
     ``events`` decoded JSON dicts of ``/isoplan/events``, ``maps`` :class:`OccupancyGrid`
-    messages. ``topics`` says which log topic fed each field, ``notes`` what the reader
+    messages, ``conditions`` clause-4 sensor samples in isoplan's units. ``topics`` says which log topic fed each field, ``notes`` what the reader
     had to fix (see ``clean_track``).
     """
 
@@ -65,6 +64,8 @@ class Recording:
     markers: list[Stamped] = field(default_factory=list)
     events: list[Stamped] = field(default_factory=list)
     maps: list[Stamped] = field(default_factory=list)
+    conditions: dict[str, list[Stamped]] = field(default_factory=dict)
+    """Condition key (``temperature_degC``, ...) -> its samples."""
     topics: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -72,15 +73,6 @@ class Recording:
     def isoplan_bag(self) -> bool:
         """True when the log carries isoplan's own trial markers."""
         return bool(self.markers)
-
-
-def grid_at(maps: list[Stamped], t_ns: int) -> OccupancyGrid | None:
-    """The last map stamped at or before ``t_ns`` (None if none)."""
-    best = None
-    for m in maps:
-        if m.t_ns <= t_ns:
-            best = m.value
-    return best
 
 
 def seconds_to_ns(t_s: np.ndarray) -> np.ndarray:

@@ -31,7 +31,7 @@ class ReplayBackend(Backend):
 
     name: ClassVar[str] = "replay"
     version: ClassVar[str] = "0.1.0"
-    capabilities: ClassVar[frozenset[Capability]] = frozenset(Capability) - {Capability.CONDITIONS}
+    capabilities: ClassVar[frozenset[Capability]] = frozenset(Capability)
     """Every clause and observation a log can carry; what a given log lacks is reported per
     trial (e.g. a mapping trial without a map is an infrastructure error)."""
     parallel: ClassVar[bool] = False

@@ -65,6 +65,20 @@ def _map(trial: Trial, seg: Segment) -> Any:
     return None
 
 
+def _conditions(seg: Segment) -> dict[str, float]:
+    """Declared conditions (end marker, manifest), else the latest sample of each condition
+    topic up to the segment end, as the live backend keeps the latest value."""
+    declared = dict(seg.marker.get("conditions") or {})
+    if declared:
+        return {str(k): float(v) for k, v in declared.items()}
+    out = {}
+    for key, samples in seg.recording.conditions.items():
+        before = [s for s in samples if s.t_ns <= seg.end_ns]
+        if before:
+            out[key] = float(max(before, key=lambda s: s.t_ns).value)
+    return out
+
+
 def _termination(trial: Trial, seg: Segment, gt: np.ndarray, events: tuple[Event, ...], duration: float) -> str:  # fmt: skip
     """The recorded termination, else derived: robot abort, time limit (a segment as long as
     the limit: the robot was stopped there), goal reached, stopped."""
@@ -103,7 +117,7 @@ def build_record(trial: Trial, seg: Segment, profile: LabProfile) -> TrialRecord
         odometry=odometry,
         events=events,
         occupancy_map=_map(trial, seg),
-        conditions={str(k): float(v) for k, v in dict(seg.marker.get("conditions") or {}).items()},
+        conditions=_conditions(seg),
         extras={
             "replay": {
                 "source": rec.source,

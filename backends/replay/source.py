@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from isoplan.backends import rosio
 from isoplan.backends.base import BackendOptions
 from isoplan.backends.logs.bag import BagTopics
 from isoplan.spec.lab_profile import LabProfile, load_lab_profile
@@ -41,4 +42,9 @@ def bag_topics(profile: LabProfile) -> BagTopics:
         ground_truth=(ISOPLAN["ground_truth"], *_names(profile, t.ground_truth)),
         odom=(ISOPLAN["odom"], *_names(profile, t.odom)),
         map=(ISOPLAN["map"], *_names(profile, t.map)),
+        conditions=tuple(
+            (c.condition, _names(profile, getattr(t, c.profile_key)))
+            for c in rosio.CONDITION_TOPICS
+            if getattr(t, c.profile_key)
+        ),
     )
