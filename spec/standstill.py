@@ -42,6 +42,16 @@ def _check_ground_truth(ground_truth: np.ndarray) -> np.ndarray:
     return gt
 
 
+def effective_window(t: np.ndarray, window: float = SPEED_WINDOW) -> float:
+    """The width (s) :func:`window_rates` uses: ``window``, widened at low measurement rates
+    to hold at least ``MIN_WINDOW_SAMPLES`` (median-spaced) samples. A rate at time t depends
+    on the samples up to t + width / 2."""
+    tt = np.asarray(t, dtype=float)
+    if tt.size > 1:
+        return max(window, MIN_WINDOW_SAMPLES * float(np.median(np.diff(tt))))
+    return window
+
+
 def window_rates(t: np.ndarray, values: np.ndarray, window: float = SPEED_WINDOW) -> np.ndarray:
     """Per-sample rate of change (units/s) of ``values`` (N, k) sampled at sorted times ``t``.
 
@@ -54,8 +64,7 @@ def window_rates(t: np.ndarray, values: np.ndarray, window: float = SPEED_WINDOW
     """
     tt = np.asarray(t, dtype=float)
     v = np.asarray(values, dtype=float).reshape(tt.size, -1)
-    if tt.size > 1:  # hold at least MIN_WINDOW_SAMPLES samples at low measurement rates
-        window = max(window, MIN_WINDOW_SAMPLES * float(np.median(np.diff(tt))))
+    window = effective_window(tt, window)
     i = np.arange(tt.size)
     lo = np.searchsorted(tt, tt - window / 2 - TIME_EPS, side="left")
     hi = np.searchsorted(tt, tt + window / 2 + TIME_EPS, side="right")

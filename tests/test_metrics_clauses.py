@@ -132,6 +132,21 @@ def test_lateral_swerve_counts_as_reaction() -> None:
     assert "stopping_clearance_mean" not in ms  # it never stopped
 
 
+def test_a_robot_stopped_by_the_collision_has_not_reacted() -> None:
+    """An unseen overhang: cruise at 1 m/s into contact at 2.6 s, halted there by it."""
+    t = detection_trial(0)
+    time = np.arange(0, 5 * HZ + 1) / HZ
+    x = np.minimum(time, 2.6)
+    run = np.column_stack([time, x, np.zeros((time.size, 2))])
+    record = make_record(t, run, events=(Event(2.6, "contact", "O1"),))
+    ms = {m.name: m for m in evaluate([(t, record)])}
+    assert ms["detection_rate"].value == 0.0
+    assert "detection_distance_mean" not in ms
+    # the same braking run as above, but touching the object after its reaction: detected
+    late = make_record(t, braking_run(), events=(Event(2.9, "contact", "O1"),))
+    assert {m.name: m for m in evaluate([(t, late)])}["detection_rate"].value == 1.0
+
+
 # -- clause 7 ----------------------------------------------------------------------------------
 
 BLOCK = Solid("A", "obstacle", "box", 2.5, 0.0, 0.0, 1.0, 1.0, 0.0, 0.5)

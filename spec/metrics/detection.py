@@ -6,8 +6,10 @@ Per trial, from the ground truth:
   approach speed v_a = median of v over the samples with v >= 0.5 max(v) (the cruise);
 - reaction = the first sample, after v first reached ``speed_drop_ratio`` × v_a, at which v
   drops below ``speed_drop_ratio`` × v_a, or the first sample at which the lateral offset from
-  the path exceeds ``lateral_offset`` (whichever comes first), provided it comes before the
-  first contact, while the footprint is still clear of the object and its centre is not past
+  the path exceeds ``lateral_offset`` (whichever comes first), provided the evidence for it
+  precedes the first contact (the reaction sample plus half the speed window, which looks
+  that far ahead, is earlier than the contact: a robot stopped by the collision itself has
+  not reacted), while the footprint is still clear of the object and its centre is not past
   the object's centre along the path;
 - detected = a reaction exists; detection distance = gap between the robot footprint and
   the nearest test object at the reaction sample; stopping clearance = that gap at the
@@ -35,13 +37,14 @@ from isoplan.spec.metrics.trajectory import (
 from isoplan.spec.standstill import (
     DEFAULT_STANDSTILL_RATIO,
     DEFAULT_STANDSTILL_TIME,
+    effective_window,
     robust_speed,
     standstill_intervals,
 )
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "obstacle_detection"
-VERSION = "6-1"
+VERSION = "6-2"
 
 
 @dataclass(frozen=True)
@@ -94,7 +97,8 @@ def trial_detection(trial: Trial, record: TrialRecord) -> Detection:
     gaps = min_gap(gt[:, 1:4], trial.footprint, solids)
     origin_along = along_and_lateral(trial, np.array([[0.0, s.x, s.y, 0.0] for s in solids]))[0]
     passed = along[idx] > origin_along.max()
-    if gt[idx, 0] >= t_contact or gaps[idx] <= 0 or passed:
+    evidence_end = gt[idx, 0] + effective_window(gt[:, 0]) / 2
+    if evidence_end >= t_contact or gaps[idx] <= 0 or passed:
         return Detection(False, nan, nan, nan, contacts)
     speed = float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed))
     hold = float(ev.get("standstill_time", DEFAULT_STANDSTILL_TIME))
