@@ -137,7 +137,10 @@ class _Source:
             yield from _messages(self.reader, topic)
             return
         for t_ns, data in self.raw[topic]:
-            msg = rosio.deserialize(data, self.present[topic])
+            try:
+                msg = rosio.deserialize(data, self.present[topic])
+            except BackendProtocolError as exc:
+                raise BackendProtocolError(f"{self.path}: {topic} at {t_ns} ns: {exc}") from exc
             yield t_ns, msg
 
     def track(self, topic: str) -> Track:
