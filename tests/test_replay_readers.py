@@ -301,3 +301,31 @@ def test_map_server_reads_what_the_drake_backend_exports(tmp_path: Path) -> None
     grid = read_map_server(Path(yaml_path))
     np.testing.assert_array_equal(grid.data, data)
     assert grid.origin == pytest.approx((1.0, -2.0, 0.0))
+
+
+def test_undecodable_messages_name_topic_and_time(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    def bag(name: str, marker: bytes) -> Path:
+        path = tmp_path / name
+        with path.open("wb") as f:
+            w = Writer(f)
+            w.start(profile="ros2", library="test")
+            ids = {}
+            for typename in (rosio.POSE_STAMPED, rosio.STRING):
+                msgdef = rosio.typestore().generate_msgdef(typename, ros_version=2)[0]
+                ids[typename] = w.register_schema(name=typename, encoding="ros2msg", data=msgdef.encode())  # fmt: skip
+            gt = w.register_channel(topic=GT, message_encoding="cdr", schema_id=ids[rosio.POSE_STAMPED])  # fmt: skip
+            tr = w.register_channel(topic="/isoplan/trial", message_encoding="cdr", schema_id=ids[rosio.STRING])  # fmt: skip
+            for i in range(3):
+                w.add_message(gt, log_time=i, publish_time=i, data=rosio.serialize(rosio.pose_stamped(i, 0.0, 0.0, 0.0, "f")))  # fmt: skip
+            w.add_message(tr, log_time=7, publish_time=7, data=marker)
+            w.finish()
+        return path
+
+    with pytest.raises(BackendProtocolError, match=r"/isoplan/trial at 7 ns: not JSON"):
+        read_log(bag("text.mcap", rosio.serialize(rosio.string_msg("start trial 1"))), TOPICS)
+    with pytest.raises(
+        BackendProtocolError, match=r"/isoplan/trial at 7 ns: cannot decode 3 bytes"
+    ):
+        read_log(bag("garbage.mcap", b"\x00\x01\x00"), TOPICS)
