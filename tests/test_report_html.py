@@ -144,6 +144,12 @@ def test_results_tables_have_units_n_and_ci(outline: Outline) -> None:
         assert row[i + 2] == "mm" and row[i + 3].isdigit() and row[i + 4].startswith("[")
 
 
+def test_map_feature_errors_are_tabled(outline: Outline) -> None:
+    features = [r for r in outline.rows if len(r) == 5 and r[1] in ("corner_inner", "pillar")]
+    assert len(features) == 3 * 5  # three mapping trials, five features each
+    assert all(r[4] != "not found" and float(r[4]) < 100.0 for r in features)
+
+
 def test_acceptance_checks_are_shown(outline: Outline) -> None:
     verdicts = [r for r in outline.rows if len(r) == 4 and r[2] in ("met", "NOT MET")]
     assert {r[1] for r in verdicts} >= {"A_p < 20 mm", "R_p < 15 mm", "detection_rate >= 90 %"}

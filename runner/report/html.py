@@ -394,6 +394,8 @@ def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
             f'<figure class="plot" id="figure-{figure_no}" data-kind="{fig.kind}">{svg}'
             f"<figcaption>Figure {figure_no}: {escape(fig.title)}</figcaption></figure>"
         )
+        if fig.kind == "map_overlay":
+            out.append(_feature_table(fig.data, figure_no))
     out.append("<h3>Excluded trials</h3>")
     out.append(
         _trial_table(section.excluded, reasons=True)
@@ -401,6 +403,29 @@ def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
         else "<p>None: every trial entered the results.</p>"
     )
     return "".join(out), figure_no
+
+
+def _feature_table(data: Mapping[str, Any], figure_no: int) -> str:
+    """Clause 10: surveyed vs extracted position of each reference feature of one map."""
+    rows = []
+    for f in data["features"]:
+        mapped = f.get("mapped")
+        err = (
+            f"{((mapped[0] - f['x']) ** 2 + (mapped[1] - f['y']) ** 2) ** 0.5 * 1000:.1f}"
+            if mapped
+            else "not found"
+        )
+        where = f"{mapped[0]:.3f}, {mapped[1]:.3f}" if mapped else "—"
+        rows.append(
+            f"<tr><td>{escape(f['id'])}</td><td>{escape(f['kind'])}</td>"
+            f'<td class="num">{f["x"]:.3f}, {f["y"]:.3f}</td><td class="num">{where}</td>'
+            f'<td class="num">{err}</td></tr>'
+        )
+    return (
+        f"<table class='features'><caption>Features of figure {figure_no} (m; error in mm, "
+        "after the declared registration)</caption><tr><th>Feature</th><th>Kind</th>"
+        "<th>Surveyed x, y</th><th>Mapped x, y</th><th>Error</th></tr>" + "".join(rows) + "</table>"
+    )
 
 
 def _trial_table(trials: Sequence[Any], *, reasons: bool) -> str:

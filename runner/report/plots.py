@@ -17,6 +17,8 @@ from typing import Any
 from isoplan.runner.report.data import Figure
 
 MM = 1000.0
+LABELLED_FEATURES = 8
+"""Maps with more features than this list the feature errors in a table instead (html.py)."""
 COLOURS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
 """Colours of the series (matplotlib's tab10 start); obstacles grey, contacts red."""
 
@@ -219,6 +221,9 @@ def draw_passage_success(fig: Any, data: Mapping[str, Any]) -> None:
         ax.errorbar(x, y, yerr=[y - lo, hi - y], fmt="none", ecolor="black", lw=0.8, capsize=2)
         for k, r in enumerate(rows):
             labels.setdefault(float(k), f"{r['width'] * MM:.0f} mm\n(c={r['clearance'] * MM:.0f})")
+            passed = round(r["success"] * r["n"])
+            ax.annotate(f"{passed}/{r['n']}", (x[k], r["success"]), ha="center", fontsize=7,
+                        xytext=(0, 3), textcoords="offset points")  # fmt: skip
     ax.set_xticks(list(labels), list(labels.values()), fontsize=7)
     ax.set_ylim(0, 1.05)
     ax.set_ylabel("success rate")
@@ -248,8 +253,9 @@ def draw_map_overlay(fig: Any, data: Mapping[str, Any]) -> None:
             ax.annotate("", (f["x"] + gain * (mx - f["x"]), f["y"] + gain * (my - f["y"])),
                         (f["x"], f["y"]), arrowprops={"arrowstyle": "->", "color": COLOURS[3],
                                                       "lw": 1.0})  # fmt: skip
-            ax.annotate(f"{f['id']} {err * MM:.0f} mm", (f["x"], f["y"]), fontsize=6,
-                        color=COLOURS[3], xytext=(4, 4), textcoords="offset points")  # fmt: skip
+            if len(feats) <= LABELLED_FEATURES:
+                ax.annotate(f"{f['id']} {err * MM:.0f} mm", (f["x"], f["y"]), fontsize=6,
+                            color=COLOURS[3], xytext=(4, 4), textcoords="offset points")  # fmt: skip
         if mapped:
             ax.plot([], [], color=COLOURS[3], label=f"feature error ×{gain:g}")
     ax.legend(fontsize=6, loc="upper right")
