@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from isoplan.spec.evaluate import evaluate
 from isoplan.spec.metrics.geometry import box_corners, footprint_gap
-from isoplan.spec.metrics.passage import traversal_time
+from isoplan.spec.metrics.passage import lateral_clearance, traversal_time
 from isoplan.spec.trial import Event, Solid
 from scipy.stats import beta
 from test_metrics_common import make_record, make_trial
@@ -225,6 +225,21 @@ def test_narrow_passage_results() -> None:
     assert narrowest.value == 0.8 and narrowest.unit == "m" and narrowest.n == 2
     # a run that stops at x = 0.99 m never reaches the passage
     assert math.isnan(traversal_time(t, make_record(t, straight_run(0.0)[:100])))
+
+
+def test_a_refused_width_has_no_lateral_clearance() -> None:
+    """A robot that stays at P0 (refusing the width) did not pass between the walls."""
+    t = passage_trial(0, 0.5)
+    still = np.column_stack([np.arange(101) / HZ, np.zeros((101, 3))])
+    refused = make_record(t, still)
+    assert math.isnan(lateral_clearance(t, refused))
+    by = {m.name: m for m in evaluate([(t, refused)])}
+    assert by["success_rate"].value == 0.0 and "lateral_clearance_min" not in by
+    # centre 0.02 m off the axis inside the passage: side at 0.32 m, inner wall face at 0.35 m
+    t = passage_trial(1, 0.7)
+    off = straight_run(0.0)
+    off[(off[:, 1] > 1.5) & (off[:, 1] < 3.5), 2] = 0.02
+    assert lateral_clearance(t, make_record(t, off)) == pytest.approx(0.03, abs=1e-12)
 
 
 def test_a_failed_trial_without_ground_truth_counts_as_failure() -> None:

@@ -2,7 +2,9 @@
 
 Per trial (one configuration = one passage width ``evaluation["width"]``): success as in
 clause 7 (goal within tolerance, no contact, within the time limit); lateral clearance =
-minimum gap between the footprint and the passage walls over the trajectory; traversal time
+minimum gap between the footprint and the passage walls while the footprint overlaps the
+passage along the track (NaN for a robot that never entered it, e.g. one that refused a
+width too narrow for it); traversal time
 = from the footprint's front reaching ``passage_start`` to its rear leaving ``passage_end``
 (along the first leg; from the walls' extent when the keys are absent); contacts.
 
@@ -17,19 +19,19 @@ from collections import defaultdict
 from collections.abc import Sequence
 
 import numpy as np
-from isoplan.spec.metrics.avoidance import clearance
 from isoplan.spec.metrics.common import Metric, aggregate_metric, keep, metric, rate_metric
-from isoplan.spec.metrics.geometry import box_corners
+from isoplan.spec.metrics.geometry import box_corners, min_gap
 from isoplan.spec.metrics.trajectory import (
     along_and_lateral,
     ground_truth,
     observed,
+    obstacles,
     reached_goal,
 )
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "narrow_passage"
-VERSION = "9-1"
+VERSION = "9-2"
 
 
 def passage_extent(trial: Trial) -> tuple[float, float]:
@@ -45,6 +47,21 @@ def passage_extent(trial: Trial) -> tuple[float, float]:
         trial, np.column_stack([np.zeros(len(pts)), pts, np.zeros(len(pts))])
     )
     return float(along.min()), float(along.max())
+
+
+def lateral_clearance(trial: Trial, record: TrialRecord) -> float:
+    """Minimum footprint gap (m) to the walls over the samples inside the passage (NaN: none)."""
+    walls = obstacles(trial, ("wall",))
+    start, end = passage_extent(trial)
+    if not walls or not observed(record) or not (math.isfinite(start) and math.isfinite(end)):
+        return math.nan
+    gt = ground_truth(record)
+    along, _ = along_and_lateral(trial, gt)
+    half = trial.footprint[0] / 2
+    inside = (along + half >= start) & (along - half <= end)
+    if not inside.any():
+        return math.nan
+    return float(min_gap(gt[inside, 1:4], trial.footprint, walls).min())
 
 
 def traversal_time(trial: Trial, record: TrialRecord) -> float:
@@ -78,7 +95,7 @@ def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> 
     if not pairs:
         return []
     common = {"clause": CLAUSE, "configuration": configuration, "version": VERSION}
-    lateral = [clearance(t, r, ("wall",)) for t, r in pairs]
+    lateral = [lateral_clearance(t, r) for t, r in pairs]
     times = [traversal_time(t, r) for t, r in pairs]
     return keep([
         rate_metric([reached_goal(t, r) for t, r in pairs], name="success_rate", **common),
