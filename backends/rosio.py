@@ -263,6 +263,20 @@ class ConditionTopic:
         """The condition in isoplan's unit (degC, %, lx, %)."""
         return float(getattr(msg, self.field)) * self.scale
 
+    def message(self, value: float, t_ns: int, frame_id: str = "lab") -> Any:
+        """A message carrying ``value`` (in isoplan's unit) at ``t_ns``; unknown fields NaN."""
+        header = _header(t_ns, frame_id)
+        raw = value / self.scale
+        if self.msgtype != "sensor_msgs/msg/BatteryState":
+            return _type(self.msgtype)(header=header, variance=0.0, **{self.field: raw})
+        nan = math.nan
+        return _type(self.msgtype)(
+            header=header, voltage=nan, temperature=nan, current=nan, charge=nan, capacity=nan,
+            design_capacity=nan, percentage=raw, power_supply_status=0, power_supply_health=0,
+            power_supply_technology=0, present=True, cell_voltage=np.zeros(0, np.float32),
+            cell_temperature=np.zeros(0, np.float32), location="", serial_number="",
+        )  # fmt: skip
+
 
 CONDITION_TOPICS: tuple[ConditionTopic, ...] = (
     ConditionTopic(

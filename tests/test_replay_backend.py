@@ -291,14 +291,13 @@ def test_db3_bag_in_another_frame_with_a_namespace(tmp_path: Path) -> None:
 
 def test_condition_topics_of_a_lab_bag(tmp_path: Path) -> None:
     """Clause-4 conditions: the latest sample up to each trial's end, in isoplan's units."""
-    from isoplan.backends.zenoh.sensors import SENSORS
     from rosbags.rosbag2 import StoragePlugin, Writer
 
     profile = LabProfile.model_validate({"topics": {"temperature": "hall/temperature", "battery": "robot/battery"}})  # fmt: skip
     trials = [_trial(f"t{k}", k) for k in range(3)]
     gt = _campaign()
     ts = rosio.typestore()
-    sensors = {s.profile_key: s for s in SENSORS}
+    sensors = {c.profile_key: c for c in rosio.CONDITION_TOPICS}
     written = []  # (t, temperature, battery) of every condition sample
     with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
         pose = w.add_connection("/vrpn_mocap/robot/pose", rosio.POSE_STAMPED, typestore=ts)
@@ -309,8 +308,8 @@ def test_condition_topics_of_a_lab_bag(tmp_path: Path) -> None:
             w.write(pose, t_ns, rosio.serialize(rosio.pose_stamped(t_ns, x, y, th, "world")))
             if k % 100 == 0:  # ~1 Hz: temperature rises 0.01 degC/s, battery drains 0.1 %/s
                 written.append((t, 20.0 + 0.01 * t, 90.0 - 0.1 * t))
-                w.write(temp, t_ns, ts.serialize_cdr(sensors["temperature"].build(20.0 + 0.01 * t, t_ns), "sensor_msgs/msg/Temperature"))  # fmt: skip
-                w.write(batt, t_ns, ts.serialize_cdr(sensors["battery"].build(90.0 - 0.1 * t, t_ns), "sensor_msgs/msg/BatteryState"))  # fmt: skip
+                w.write(temp, t_ns, rosio.serialize(sensors["temperature"].message(20.0 + 0.01 * t, t_ns)))  # fmt: skip
+                w.write(batt, t_ns, rosio.serialize(sensors["battery"].message(90.0 - 0.1 * t, t_ns)))  # fmt: skip
     backend = _backend(tmp_path / "bag", trials, profile)
     for rec in _records(backend, trials):
         end = rec.extras["replay"]["end_s"] - T0

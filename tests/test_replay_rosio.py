@@ -81,3 +81,11 @@ def test_malformed_bytes_and_zero_quaternion_are_protocol_errors() -> None:
 def test_negative_stamp_is_rejected() -> None:
     with pytest.raises(ValueError, match="negative"):
         rosio.pose_stamped(-1, 0.0, 0.0, 0.0, "f")
+
+
+@pytest.mark.parametrize("sensor", rosio.CONDITION_TOPICS, ids=lambda c: c.condition)
+def test_condition_messages_round_trip_in_isoplan_units(sensor: rosio.ConditionTopic) -> None:
+    msg = _roundtrip(sensor.message(42.5, 3_000_000_000), sensor.msgtype)
+    assert rosio.stamp_ns(msg) == 3_000_000_000
+    # BatteryState.percentage is float32 on the wire.
+    assert sensor.value(msg) == pytest.approx(42.5, rel=1e-6)
