@@ -106,16 +106,21 @@ def _records(backend: ReplayBackend, trials: list[Trial]) -> list[TrialRecord]:
 
 def test_auto_segmentation_of_a_continuous_tum_recording(tmp_path: Path, capsys) -> None:
     trials = [_trial(f"t{k}", k) for k in range(3)]
-    backend = _backend(_write_tum(tmp_path / "session.txt", _campaign()), trials)
+    gt = _campaign()
+    rng = np.random.default_rng(3)  # motion-capture noise: 1 mm, 0.2 deg
+    gt[:, 1:3] += rng.normal(0.0, 0.001, (len(gt), 2))
+    gt[:, 3] += rng.normal(0.0, 0.2, len(gt))
+    backend = _backend(_write_tum(tmp_path / "session.txt", gt), trials)
     printed = capsys.readouterr().err
     assert "automatic segmentation" in printed and all(t.trial_id in printed for t in trials)
     for rec, arrival in zip(_records(backend, trials), ARRIVALS, strict=True):
         gt = rec.ground_truth
         assert gt[0, 0] == pytest.approx(0.0) and (np.diff(gt[:, 0]) > 0).all()
-        assert rec.attained[0] == pytest.approx(_attained(arrival), abs=1e-3)
+        assert rec.attained[0, :2] == pytest.approx(arrival, abs=1e-3)
+        assert rec.attained[0, 2] == pytest.approx(_attained(arrival)[2], abs=0.1)
         assert rec.termination == "goal_reached"
         # The segment holds the outbound leg only, not the return to P0.
-        assert gt[-1, 1] == pytest.approx(arrival[0], abs=1e-3)
+        assert gt[-1, 1] == pytest.approx(arrival[0], abs=5e-3)
         assert rec.duration < 30.0
         assert rec.extras["replay"]["mode"] == "auto"
     metrics = {m.name: m for m in evaluate(list(zip(trials, _records(backend, trials), strict=True)))}  # fmt: skip
