@@ -58,6 +58,12 @@ class RobotProfile(_Strict):
         description="m, systematic range bias of landmark observations (a mis-calibrated "
         "sensor offset in the firmware).",
     )
+    landmark_noise_model: float = Field(
+        1.0,
+        gt=0,
+        description="ratio of the observation noise the firmware's EKF assumes to the real "
+        "one (< 1: the filter over-trusts landmark matches and the estimate jitters).",
+    )
     landmark_rate: Hertz = Field(
         5.0, gt=0, description="Hz, landmark updates of the estimate (at most the LiDAR rate)."
     )
@@ -100,10 +106,11 @@ def _default_profiles() -> dict[str, RobotProfile]:
         "nominal": RobotProfile(description="Reference firmware: landmark fusion, tight goals."),
         "fw-regressed": RobotProfile(
             description="A firmware regression: noisier landmark matching with a range bias, "
-            "odometry scale off by 0.4 %, looser goal tolerance.",
+            "an over-confident EKF, odometry scale off by 0.4 %, looser goal tolerances.",
             landmark_range_noise=0.015,
             landmark_bearing_noise=0.6,
             landmark_bias=0.012,
+            landmark_noise_model=0.25,
             landmark_rate=2.0,
             odometry_scale_error=0.004,
             goal_tolerance_xy=0.03,

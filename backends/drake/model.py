@@ -420,7 +420,8 @@ class RobotCore:
             nz = self._landmark_noise.row()
             z_r = rng + prof.landmark_bias + sr * nz[0]
             z_b = bearing + sb * nz[1]
-            self.est.update_range_bearing(lx, ly, z_r, z_b, sr, sb)
+            k = prof.landmark_noise_model
+            self.est.update_range_bearing(lx, ly, z_r, z_b, k * sr, k * sb)
 
     # ----------------------------------------------------------------- perception
     def _perceive(self, landmarks_due: bool) -> None:
