@@ -600,12 +600,18 @@ class RobotCore:
             return
         if not self._stopped_sent:
             self._stopped_sent = True
-            self.event(
-                "stopped",
-                str(self.route[self.wp].goal if self.route and self.wp < len(self.route) else ""),
-            )
+            self.event("stopped", self._current_goal())
         if self.t - self.phase_t >= 1.0:
             self.finish("stopped")
+
+    def _current_goal(self) -> str:
+        """Index of the goal being driven to (the final goal while on a planned detour)."""
+        w = self.route[self.wp] if self.wp < len(self.route) else None
+        if w is not None and w.goal is not None:
+            return str(w.goal)
+        if self.final_goal is not None and self.final_goal.goal is not None:
+            return str(self.final_goal.goal)
+        return ""
 
     def _drive(self) -> None:
         prof = self.profile
