@@ -132,7 +132,7 @@ def test_report_lists_provenance_findings_defaults_and_conditions(outline: Outli
     for expected in ("Plan hash", "Firmware", "2.4.1", "isoplan version", "synthetic 1",
                      "illumination 1200 lx above 1000 lx", "tests.pose.trials",
                      "tests.obstacle_detection.speed_drop_ratio", "temperature_degC",
-                     "1500 mm", "robot length"):  # fmt: skip
+                     "1500 mm", "robot length", "Tests performed by"):  # fmt: skip
         assert expected in cells, expected
 
 

@@ -32,7 +32,9 @@ table.kv th{width:28%}.pass{color:#176a1d;font-weight:bold}.fail{color:#b00020;f
 .warn{color:#8a5a00}.badge{display:inline-block;padding:1px 7px;border-radius:9px;background:#e8edf3;margin-right:6px}
 figure.plot{margin:10px 0 16px;border:1px solid #ddd;padding:6px}figure.plot svg{width:100%;height:auto}
 figcaption{font-size:12px;color:#444}nav{columns:2;font-size:12px}code{font-size:12px}
-.summary td{font-size:13px}
+.summary td{font-size:13px}table.sign td{height:34px}
+@media print{body{background:#fff}main{max-width:none;padding:0}figure,tr{break-inside:avoid}
+nav{display:none}section.clause{break-before:page}}
 """
 
 CSP = "default-src 'none'; style-src 'unsafe-inline'; img-src data:"
@@ -70,11 +72,25 @@ def render_html(report: ReportData) -> str:
             f'<section class="clause" id="clause-{section.number}" data-clause="{section.clause}">'
             f"<h2>{i} Clause {section.number}: {escape(section.title)}</h2>{body}</section>"
         )
+    parts.append(_section("sign", "Authorisation", _signatures()))
     parts.append(
         _section("trials", "Appendix: every trial", _trial_table(report.trials, reasons=True))
     )
     parts.append("</main></body></html>")
     return "\n".join(parts)
+
+
+def _signatures() -> str:
+    """Blank lines for the people who performed, checked and approved the tests."""
+    rows = "".join(
+        f"<tr><th>{role}</th><td></td><td></td><td></td></tr>"
+        for role in ("Tests performed by", "Report checked by", "Report approved by")
+    )
+    return (
+        '<table class="sign"><tr><th>Role</th><th>Name</th><th>Date</th><th>Signature</th></tr>'
+        f"{rows}</table><p>This report relates only to the robot and firmware identified in "
+        "section 1 and to the conditions under which it was tested.</p>"
+    )
 
 
 def _section(ident: str, heading: str, body: str) -> str:
@@ -89,6 +105,7 @@ def _contents(report: ReportData) -> str:
         ("findings", "Clause-4 findings and deviations"),
         ("defaults", "Project defaults used"),
         *((f"clause-{c.number}", f"Clause {c.number}: {c.title}") for c in report.clauses),
+        ("sign", "Authorisation"),
         ("trials", "Every trial"),
     ]
     links = "".join(f'<li><a href="#{a}">{escape(t)}</a></li>' for a, t in items)
