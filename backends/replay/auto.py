@@ -42,6 +42,10 @@ TAIL = 0.1
 """s kept after the attained pose's averaging window."""
 
 
+_Rest = tuple[float, float, float, float]
+"""One standstill: start, end (s since the first sample), mean x, mean y."""
+
+
 @dataclass(frozen=True)
 class _Rests:
     """Standstill intervals (K, 2) in s since the first sample, and their mean positions."""
@@ -119,7 +123,7 @@ def auto_segments(rec: Recording, trials: Sequence[Trial], start_tolerance: floa
     ends = [
         _final_rest(rests(trial), trial, starts[k], limits[k]) for k, trial in enumerate(trials)
     ]
-    _check_no_extra_trial(rec, gt, trials, rests(trials[-1]), ends[-1], start_tolerance)
+    _check_no_extra_trial(rec, trials, rests(trials[-1]), ends[-1], start_tolerance)
     found: Segmentation = {}
     table = [f"automatic segmentation of {rec.source} into {len(trials)} trials:"]
     for k, trial in enumerate(trials):
@@ -148,7 +152,7 @@ def _return_to_start(r: _Rests, trial: Trial, left: float, tol: float) -> float:
     return float(r.intervals[-1, 0]) if back else np.inf
 
 
-def _final_rest(r: _Rests, trial: Trial, left: float, next_left: float) -> tuple[float, float, float, float] | None:  # fmt: skip
+def _final_rest(r: _Rests, trial: Trial, left: float, next_left: float) -> _Rest | None:
     """(start, end, x, y) of the trial's final standstill, or None if the recording ends first."""
     after = (r.intervals[:, 0] >= left) & (r.intervals[:, 0] <= next_left)
     if not after.any():
@@ -167,7 +171,7 @@ def _final_rest(r: _Rests, trial: Trial, left: float, next_left: float) -> tuple
     return (*r.intervals[j], *r.centres[j])
 
 
-def _check_no_extra_trial(rec: Recording, gt: np.ndarray, trials: Sequence[Trial], r: _Rests, last_end, tol: float) -> None:  # fmt: skip
+def _check_no_extra_trial(rec: Recording, trials: Sequence[Trial], r: _Rests, last_end: _Rest | None, tol: float) -> None:  # fmt: skip
     """Motion that leaves a P0 after the last trial means the recording holds more trials."""
     if last_end is None:
         return
