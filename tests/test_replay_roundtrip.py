@@ -72,3 +72,41 @@ def test_drake_run_replays_to_identical_metrics(tmp_path: Path, plan: str) -> No
         live, replayed = live_db.metrics(live_id), replay_db.metrics(replay_id)
     assert live, "the drake run computed no metrics"
     assert _metric_diffs(live, replayed) == []
+
+
+def _export_tum(store: Path, run_id: str, out: Path, t0: float) -> Path:
+    """What a lab brings from outside: one TUM file per trial (+ map_server maps), a manifest."""
+    from isoplan.backends.drake.mapping import write_map_server
+
+    lines = []
+    with Store(str(store)) as db:
+        for k, row in enumerate(db.trials(run_id)):
+            rec = db.record(run_id, row.trial_id)
+            gt = rec.ground_truth
+            half, zero = np.radians(gt[:, 3]) / 2, np.zeros(len(gt))
+            table = np.column_stack([gt[:, 0] + t0 + 100.0 * k, gt[:, 1], gt[:, 2], zero + 0.2, zero, zero, np.sin(half), np.cos(half)])  # fmt: skip
+            (out / "tum").mkdir(parents=True, exist_ok=True)
+            np.savetxt(out / "tum" / f"{row.trial_id}.txt", table, fmt="%.9f", header="t x y z qx qy qz qw")  # fmt: skip
+            entry = f"- {{trial: '{row.trial_id}', file: tum/{row.trial_id}.txt"
+            if rec.occupancy_map is not None:
+                write_map_server(rec.occupancy_map, str(out / "maps" / row.trial_id))
+                entry += f", map: maps/{row.trial_id}.yaml"
+            lines.append(entry + "}")
+    (out / "manifest.yaml").write_text("\n".join(lines) + "\n")
+    return out / "manifest.yaml"
+
+
+@pytest.mark.parametrize("plan", ["pose.yaml", "mapping.yaml"])
+def test_manifest_of_tum_files_replays_to_the_same_metrics(tmp_path: Path, plan: str) -> None:
+    """Issue 7's outside check: TUM files (Unix-epoch stamps) + a manifest of the trials."""
+    pytest.importorskip("pydrake")
+    live_id = _run(tmp_path / "live.db", PLANS / plan, "--backend", "drake")
+    manifest = _export_tum(tmp_path / "live.db", live_id, tmp_path / "lab", t0=1_733_050_000.0)
+    replay_id = _run(tmp_path / "replay.db", PLANS / plan, "--backend", "replay", "--log", str(manifest), "--no-bag")  # fmt: skip
+    with Store(str(tmp_path / "live.db")) as a, Store(str(tmp_path / "replay.db")) as b:
+        assert {r.trial_id: r.outcome for r in b.trials(replay_id)} == {r.trial_id: r.outcome for r in a.trials(live_id)}  # fmt: skip
+        live, replayed = a.metrics(live_id), b.metrics(replay_id)
+    assert live and [(m.name, m.configuration, m.n) for m in replayed] == [(m.name, m.configuration, m.n) for m in live]  # fmt: skip
+    for m, r in zip(live, replayed, strict=True):
+        # 9 decimals in the files, 0.24 us resolution of float64 epoch seconds
+        assert r.value == pytest.approx(m.value, rel=1e-6, abs=1e-6), (m.configuration, m.name)
