@@ -7,6 +7,7 @@ report's display units (lengths in mm) via :func:`isoplan.runner.report.html.dis
 from __future__ import annotations
 
 import json
+import shutil
 from html import escape
 
 from isoplan.runner.diff.compare import MARKS, Diff, DiffRow
@@ -62,14 +63,19 @@ def render_terminal(diff: Diff, *, all_rows: bool = False) -> str:
 
     table = Table()
     for h in HEADERS:
+        numeric = h in {"A", "B", "Δ", "Δ rel", "p (Holm)"}
         table.add_column(
-            h, justify="right" if h in {"A", "B", "Δ", "Δ rel", "p (Holm)"} else "left"
+            h,
+            justify="right" if numeric else "left",
+            overflow="fold",
+            min_width={"configuration": 30, "metric": 16}.get(h),
         )
     shown = [r for r in diff.rows if all_rows or r.mark not in {"unchanged"}]
     for r in shown:
         table.add_row(*_cells(r), style=STYLE.get(r.mark))
     buf = io.StringIO()
-    console = Console(file=buf, width=200, force_terminal=False, color_system=None)
+    width = max(120, shutil.get_terminal_size((200, 24)).columns)
+    console = Console(file=buf, width=width, force_terminal=False, color_system=None)
     console.print(_headline(diff), markup=False)
     for w in diff.comparability.warnings:
         console.print(f"warning: {w}", markup=False)
