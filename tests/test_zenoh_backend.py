@@ -291,3 +291,27 @@ def test_robot_process_killed_mid_run_and_restarted(router: str, tmp_path) -> No
     assert info.value.record.ground_truth.shape[0] > 0
     assert after.termination == "goal_reached"
     assert_attained(after.attained[0], (2.0, 0.0, 0.0))
+
+
+def test_robot_gone_pauses_for_the_operator_then_aborts(router: str) -> None:
+    """Nobody publishes: the backend waits ``timeouts.reconnect``, asks the operator, waits
+    once more, then aborts the trial naming the silent topics and the link."""
+    prof = LabProfile(timeouts=Timeouts(reconnect=0.3))
+    asked: list[str] = []
+    with (
+        backend(router, prof, prompt=lambda s: asked.append(s) or True) as be,
+        pytest.raises(
+            TrialAborted, match="robot unreachable: no data on vrpn_mocap/robot/pose, odom"
+        ),
+    ):
+        be.execute(pose_trial(), deadline=30)
+    assert len(asked) == 1 and "silent" in asked[0] and router in asked[0]
+
+
+def test_operator_refusal_aborts(router: str) -> None:
+    prof = LabProfile(timeouts=Timeouts(reconnect=0.2))
+    with (
+        backend(router, prof, prompt=lambda s: False) as be,
+        pytest.raises(TrialAborted, match="operator declined"),
+    ):
+        be.execute(pose_trial(), deadline=30)

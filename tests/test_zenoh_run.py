@@ -95,3 +95,59 @@ def test_plan_on_the_simulated_robot_over_zenoh(
             assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.05  # plan: A_p < 50 mm
         else:  # the robot stops in front of O2 where the batch simulator stops
             assert final_x(rec) == pytest.approx(final_x(ref), abs=0.15)
+
+
+@pytest.mark.parametrize(
+    "fault, reason",
+    [
+        ({"mocap_silence": 2.0, "on_goal": 1}, "ground truth (vrpn_mocap/robot/pose) silent"),
+        ({"malformed": "ground_truth", "on_goal": 1}, "topic vrpn_mocap/robot/pose (key "),
+        ({"exit": 3, "on_goal": 1}, "silent"),
+    ],
+    ids=["mocap-silent-2s", "malformed-cdr", "robot-killed-and-restarted"],
+)
+def test_faults_mid_run_are_infrastructure_errors_and_the_run_goes_on(
+    router: str, tmp_path: Path, fault: dict, reason: str
+) -> None:
+    """Each fault aborts the attempt in progress (infrastructure_error, reason stored); the
+    retry completes, the other trial is untouched and the store holds every trial."""
+    import json
+    import sqlite3
+    import threading
+    import time
+
+    plan = small_plan(tmp_path, "pose")
+    profile = tmp_path / "lab.yaml"
+    profile.write_text("timeouts: {reconnect: 10}\n")
+    cmd = [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+           "--plan", str(plan), "--speed", SPEED]  # fmt: skip
+    procs = [subprocess.Popen([*cmd, "--fault", json.dumps(fault)], stderr=subprocess.DEVNULL)]
+    stop = threading.Event()
+
+    def restart_when_dead() -> None:  # the lab brings a crashed robot back
+        while not stop.is_set():
+            if procs[-1].poll() is not None:
+                procs.append(subprocess.Popen(cmd, stderr=subprocess.DEVNULL))
+            time.sleep(0.1)
+
+    watcher = threading.Thread(target=restart_when_dead, daemon=True)
+    watcher.start()
+    store = tmp_path / "zenoh.db"
+    try:
+        code = run(plan, store, "--backend", "zenoh", "--connect", router,
+                   "--profile", str(profile), "--retries", "1")  # fmt: skip
+    finally:
+        stop.set()
+        watcher.join()
+        for p in procs:
+            p.terminate()
+            p.wait(timeout=10)
+    assert code == 0
+    got = records(store)
+    assert [row.outcome for row, _ in got] == ["completed", "completed"]
+    assert [row.attempts for row, _ in got] == [2, 1]
+    with sqlite3.connect(store) as db:
+        reasons = [r[0] for r in db.execute("SELECT reason FROM attempts WHERE outcome != 'completed'")]  # fmt: skip
+    assert len(reasons) == 1 and reason in reasons[0]
+    for _, rec in got:
+        assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.05

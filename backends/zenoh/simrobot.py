@@ -14,15 +14,17 @@ The robot model is the drake backend's ``LiveRobot`` (``backends/drake/live.py``
 ``LiveRobot(plan, trial, seed)`` with ``set_goal(pose, stop)``, ``step(dt) -> LiveState``
 and ``occupancy_map()``; any factory with that interface can be given instead.
 
-Faults for rehearsals and tests arrive as JSON on ``isoplan/sim/fault``:
+Faults for rehearsals and tests arrive as JSON on ``isoplan/sim/fault`` (or ``--fault``):
 ``{"mocap_silence": s}`` stops the ground truth for ``s`` wall-clock seconds,
-``{"malformed": "ground_truth"}`` publishes one undecodable payload on that topic.
+``{"malformed": "ground_truth"}`` publishes one undecodable payload on that topic,
+``{"exit": 3}`` kills the process; ``"on_goal": n`` delays a fault to the n-th goal.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 import time
 from collections.abc import Callable
@@ -119,6 +121,7 @@ class SimRobotServer:
         self._mocap_silent_until = 0.0
         self._malformed: set[str] = set()
         self._touching: set[str] = set()
+        self._armed: list[dict[str, Any]] = []
         self._model_t0 = 0.0
         self.sim_t = 0.0
         self.epoch_ns = time.time_ns()
@@ -209,6 +212,10 @@ class SimRobotServer:
                 return
             self._model.set_goal(pose_F, self._stops_at(pose_F))
             self.goals_received += 1
+            due = [f for f in self._armed if f["on_goal"] == self.goals_received]
+        for fault in due:
+            self._armed.remove(fault)
+            self.inject({k: v for k, v in fault.items() if k != "on_goal"})
 
     def _stops_at(self, pose_F: Pose2) -> bool:
         """Whether the task program stops at this goal (the trial's ``stops``)."""
@@ -225,10 +232,27 @@ class SimRobotServer:
             fault = json.loads(sample.payload.to_bytes())
         except ValueError:
             return
+        if isinstance(fault, dict):
+            self.inject(fault)
+
+    def inject(self, fault: dict[str, Any]) -> None:
+        """Apply a fault now, or at the ``on_goal``-th goal received (counting from 1).
+
+        ``{"mocap_silence": s}``: no ground truth for ``s`` wall-clock seconds;
+        ``{"malformed": "ground_truth"}``: one undecodable sample on that topic;
+        ``{"exit": code}``: the process dies at once (a crashed robot).
+        """
+        if "on_goal" in fault:
+            armed = dict(fault)
+            armed["on_goal"] = int(armed["on_goal"])
+            self._armed.append(armed)
+            return
         if "mocap_silence" in fault:
             self._mocap_silent_until = time.monotonic() + float(fault["mocap_silence"])
         if "malformed" in fault:
             self._malformed.add(str(fault["malformed"]))
+        if "exit" in fault:
+            os._exit(int(fault["exit"]))
 
     # --- simulation -------------------------------------------------------------------
 

@@ -11,6 +11,7 @@ See docs/zenoh.md (topics, the emulated operator channel ``isoplan/trial``, faul
 from __future__ import annotations
 
 import importlib
+import json
 import math
 import os
 import signal
@@ -69,6 +70,7 @@ def _profile(path: str | None, plan: Any, convention: str | None, namespace: str
 @click.option("--noise-deg", type=click.FloatRange(min=0.0), help="Heading noise (1 sigma), deg [plan accuracy, else 0.05].")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the measurement noise.")  # fmt: skip
 @click.option("--model", metavar="MODULE:CALLABLE", help="Robot model factory(plan, trial, seed) [drake LiveRobot].")  # fmt: skip
+@click.option("--fault", "faults", multiple=True, metavar="JSON", help='Fault to inject, e.g. {"mocap_silence": 2, "on_goal": 1} (repeatable).')  # fmt: skip
 @click.option("--duration", type=click.FloatRange(min=0.0), help="Exit after this many wall-clock seconds.")  # fmt: skip
 def command(
     listen: tuple[str, ...],
@@ -84,6 +86,7 @@ def command(
     noise_deg: float | None,
     seed: int,
     model: str | None,
+    faults: tuple[str, ...],
     duration: float | None,
 ) -> int:
     """Serve the simulated robot over Zenoh, as a real robot would appear."""
@@ -111,6 +114,14 @@ def command(
         seed=seed,
     )
     server = SimRobotServer(link, profile, plan=plan, factory=_factory(model), settings=sim)
+    for text in faults:
+        try:
+            fault = json.loads(text)
+        except ValueError as exc:
+            raise UsageError(f"--fault expects a JSON object, got {text!r}: {exc}") from exc
+        if not isinstance(fault, dict):
+            raise UsageError(f"--fault expects a JSON object, got {text!r}")
+        server.inject(fault)
     server.start()
     click.echo(
         f"sim-robot: {profile.convention} keys on {link.describe()}, goals on "
