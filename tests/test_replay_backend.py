@@ -386,6 +386,23 @@ def test_a_directory_of_run_bags_is_read_whole(tmp_path: Path) -> None:
     assert [r.attained[0, 0] for r in _records(backend, trials)] == pytest.approx([5.02, 4.97], abs=1e-3)  # fmt: skip
 
 
+def test_manifest_entry_on_a_run_bag_uses_the_trial_markers(tmp_path: Path) -> None:
+    from isoplan.runner.bag import RunBag
+    from isoplan.runner.outcomes import Outcome, TrialResult
+
+    trials = [_trial("a", 0), _trial("b", 1)]
+    bag = RunBag(tmp_path / "run.mcap", "2026-12-14T10:00:00Z")
+    for k, trial in enumerate(trials):
+        rec = _live_record(trial, _drive([(0, 0), ARRIVALS[k]], [2.0, 3.0]))
+        bag.write_trial(TrialResult(trial, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", rec))  # fmt: skip
+    bag.close()
+    (tmp_path / "m.yaml").write_text("- {trial: b, file: run.mcap}\n")
+    rec = _backend(tmp_path / "m.yaml", trials).execute(trials[1], deadline=1.0)
+    assert rec.extras["replay"]["mode"] == "markers"
+    assert rec.attained[0, :2] == pytest.approx(ARRIVALS[1], abs=1e-9)
+    assert rec.ground_truth[0, 0] == 0.0
+
+
 def test_mapping_trial_without_a_map_is_aborted(tmp_path: Path) -> None:
     trial = _trial("m", 0, clause="mapping", config="area=default")
     _write_csv(tmp_path / "loop.csv", _drive([(0, 0), (5, 0)], [1.0, 2.0]))

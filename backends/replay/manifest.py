@@ -2,7 +2,8 @@
 
 ``file`` is relative to the manifest; ``start``/``end`` are seconds in the file's own time
 base (the TUM/CSV first column, the bag's header stamps) and default to the file's first
-and last ground-truth sample. t = 0 of the trial is ``start``. ``map`` (optional) is a ROS
+and last ground-truth sample, or to the trial's markers when the file is an isoplan run bag
+that marks it. t = 0 of the trial is ``start``. ``map`` (optional) is a ROS
 map_server YAML for clause 10 trials recorded without a map topic; ``termination``,
 ``duration`` and ``conditions`` (optional) declare what the lab logged beside the
 trajectory. Example::
@@ -20,6 +21,7 @@ from typing import Literal
 import numpy as np
 from isoplan.backends.logs.map_server import read_map_server
 from isoplan.backends.logs.model import Recording, seconds_to_ns
+from isoplan.backends.replay.markers import marker_segments
 from isoplan.backends.replay.segment import Segment, Segmentation
 from isoplan.spec.errors import Issue, PlanError
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
@@ -105,6 +107,10 @@ def manifest_segments(
     found: Segmentation = {}
     for e in entries:
         rec = load((path.parent / e.file).resolve())
+        marked = marker_segments([rec]).get(e.trial) if e.start is None and e.end is None else None  # fmt: skip
+        if isinstance(marked, Segment):  # an isoplan run bag that marks this trial
+            found[e.trial] = marked
+            continue
         t = rec.ground_truth.t_ns
         start = int(t[0]) if e.start is None else _ns(e.start)
         end = int(t[-1]) if e.end is None else _ns(e.end)
