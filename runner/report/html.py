@@ -233,9 +233,12 @@ def _robot(report: ReportData) -> str:
 
 
 def _lu_reason(plan: Mapping[str, Any], clause: str) -> Any:
-    section = (plan.get("tests") or {}).get(clause) or {}
-    lu = section.get("length_unit") if isinstance(section, Mapping) else None
-    return lu.get("reason", "") if isinstance(lu, Mapping) else ""
+    """Why L_U was increased for a clause: its own ``length_unit.reason``, else the plan's."""
+    for holder in ((plan.get("tests") or {}).get(clause), plan):
+        lu = holder.get("length_unit") if isinstance(holder, Mapping) else None
+        if isinstance(lu, Mapping) and lu.get("reason"):
+            return lu["reason"]
+    return ""
 
 
 def _conditions(report: ReportData) -> str:
