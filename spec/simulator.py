@@ -48,10 +48,10 @@ class RobotProfile(_Strict):
         "plan declares landmarks; false = wheel-inertial odometry only.",
     )
     landmark_range_noise: float = Field(
-        0.004, ge=0, description="m, 1-sigma range noise of a landmark observation."
+        0.006, ge=0, description="m, 1-sigma range noise of a landmark observation."
     )
     landmark_bearing_noise: float = Field(
-        0.15, ge=0, description="deg, 1-sigma bearing noise of a landmark observation."
+        0.25, ge=0, description="deg, 1-sigma bearing noise of a landmark observation."
     )
     landmark_bias: float = Field(
         0.0,
