@@ -146,6 +146,25 @@ def test_rosbags_written_bag_reads_back(tmp_path: Path, storage: str) -> None:
     assert not any("read with rosbags" in n for n in rec.notes)
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_bag_directories_take_the_fast_path(tmp_path: Path, storage: str, monkeypatch) -> None:
+    """rosbags only lists the topics: the ground truth never goes through its messages()."""
+    from isoplan.backends.logs import bag
+
+    stamps, _ = _write_rosbags(tmp_path / "bag", storage, n=500)
+    slow = bag._messages
+
+    def no_slow_ground_truth(reader, topic):
+        assert topic != GT, "ground truth read message by message"
+        assert storage == "sqlite3", "MCAP read message by message"
+        yield from slow(reader, topic)
+
+    monkeypatch.setattr(bag, "_messages", no_slow_ground_truth)
+    rec = read_log(tmp_path / "bag", TOPICS)
+    np.testing.assert_array_equal(rec.ground_truth.t_ns, stamps)
+    assert len(rec.odometry) == 50 and len(rec.maps) == 1
+
+
 def test_bare_mcap_and_db3_files(tmp_path: Path) -> None:
     for storage, suffix in (("mcap", ".mcap"), ("sqlite3", ".db3")):
         _write_rosbags(tmp_path / storage, storage, n=50)

@@ -206,13 +206,21 @@ def _json(msg: Any, topic: str, t_ns: int) -> dict[str, Any]:
 
 
 def _storage_files(path: Path) -> tuple[Any, list[Path]]:
-    """The fast-path reader and the storage files of a bag (MCAP or sqlite3)."""
-    for suffix, module in ((".mcap", mcap_poses), (".db3", db3_poses)):
-        if path.suffix == suffix:
-            return module, [path]
-        if path.is_dir() and (files := sorted(path.glob(f"*{suffix}"))):
-            return module, files
-    return None, []
+    """The fast-path reader and the storage files of a bag (MCAP or sqlite3), from the bag's
+    ``metadata.yaml`` when it has one; (None, []) for compressed bags (rosbags reads those)."""
+    modules = {".mcap": mcap_poses, ".db3": db3_poses}
+    if path.suffix in modules:
+        return modules[path.suffix], [path]
+    import yaml
+
+    try:
+        info = yaml.safe_load((path / "metadata.yaml").read_text(encoding="utf-8"))["rosbag2_bagfile_information"]  # fmt: skip
+        files = [path / str(p) for p in info["relative_file_paths"]]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        return None, []
+    if info.get("compression_mode") or not files or len({f.suffix for f in files}) != 1:
+        return None, []
+    return modules.get(files[0].suffix), files
 
 
 def _columns_track(
