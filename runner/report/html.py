@@ -58,6 +58,7 @@ def render_html(report: ReportData) -> str:
         '<p class="sub">Navigation performance tests per ISO 18646-2:2024, '
         f"run <code>{escape(p.run_id)}</code>, {escape(p.started)} – {escape(p.ended)}</p>",
         _summary(report),
+        _glance(report),
         _contents(report),
         _section("provenance", "1 Provenance", _provenance(report)),
         _section("robot", "2 Robot and length unit", _robot(report)),
@@ -95,6 +96,52 @@ def _signatures() -> str:
 
 def _section(ident: str, heading: str, body: str) -> str:
     return f'<section id="{ident}"><h2>{escape(heading)}</h2>{body}</section>'
+
+
+HEADLINES: dict[str, tuple[str, ...]] = {
+    "pose": ("A_p", "R_p", "A_o", "R_o"),
+    "obstacle_detection": ("detection_rate", "contact_count"),
+    "obstacle_avoidance": ("success_rate", "clearance_min"),
+    "path_deviation": ("deviation_max", "AT_p", "RT_p"),
+    "narrow_passage": ("narrowest_width_passed", "success_rate"),
+    "mapping": ("pair_error_max", "alignment_rms", "coverage"),
+}
+"""Per clause, the results shown at a glance: the worst value over the configurations."""
+
+
+def _glance(report: ReportData) -> str:
+    """One row per clause: trials used, acceptance checks met, the worst headline results."""
+    rows = []
+    for section in report.clauses:
+        eligible = sum(k.eligible for k in section.configurations)
+        total = sum(k.trials for k in section.configurations)
+        checks = check_section(section)
+        met = sum(c.passed for c in checks)
+        verdict = (
+            f'<span class="{"pass" if met == len(checks) else "fail"}">{met}/{len(checks)}</span>'
+            if checks
+            else "—"
+        )
+        worst = []
+        for name in HEADLINES.get(section.clause, ()):
+            found = [m for m in section.metrics if m.name == name and m.value is not None]
+            if not found:
+                continue
+            pick = min if found[0].better == "higher" else max
+            m = pick(found, key=lambda x: x.value or 0.0)
+            value, unit = display(m.value, m.unit)
+            worst.append(f"{escape(name)} {value} {escape(unit)}".strip())
+        rows.append(
+            f'<tr><td><a href="#clause-{section.number}">{section.number}</a></td>'
+            f"<td>{escape(section.title)}</td><td class='num'>{eligible}/{total}</td>"
+            f"<td class='num'>{verdict}</td><td>{'; '.join(worst) or '—'}</td></tr>"
+        )
+    return (
+        "<table class='glance'><tr><th>Clause</th><th>Test</th><th>Trials used</th>"
+        "<th>Acceptance</th><th>Worst result over the configurations</th></tr>"
+        + "".join(rows)
+        + "</table>"
+    )
 
 
 def _contents(report: ReportData) -> str:
