@@ -127,7 +127,8 @@ def standstill_intervals(
     return iv[(iv[:, 1] - iv[:, 0]) >= min_duration] if iv.size else np.empty((0, 2))
 
 
-def _parameters(trial: Trial) -> tuple[float, float, float]:
+def standstill_parameters(trial: Trial) -> tuple[float, float, float]:
+    """(standstill_speed m/s, standstill_time s, averaging_time s) of a trial (clause 5)."""
     ev = trial.evaluation
     speed = float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed))
     if speed <= 0:
@@ -137,6 +138,22 @@ def _parameters(trial: Trial) -> tuple[float, float, float]:
         float(ev.get("standstill_time", DEFAULT_STANDSTILL_TIME)),
         float(ev.get("averaging_time", DEFAULT_AVERAGING_TIME)),
     )
+
+
+def turn_radius(trial: Trial) -> float:
+    """Half the footprint diagonal: the radius at which a turn on the spot counts as motion."""
+    return 0.5 * float(np.hypot(*trial.footprint))
+
+
+def interval_centres(ground_truth: np.ndarray, intervals: np.ndarray) -> np.ndarray:
+    """Mean (x, y) of the samples inside each interval (K, 2) ``[t_start, t_end]``."""
+    t, xy = ground_truth[:, 0], ground_truth[:, 1:3]
+    if intervals.size == 0:
+        return np.empty((0, 2))
+    lo = np.searchsorted(t, intervals[:, 0], side="left")
+    hi = np.searchsorted(t, intervals[:, 1], side="right")
+    csum = np.vstack([np.zeros(2), np.cumsum(xy, axis=0)])
+    return (csum[hi] - csum[lo]) / np.maximum(hi - lo, 1)[:, None]
 
 
 def capture_radius(trial: Trial) -> float:
@@ -164,20 +181,13 @@ def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
     out = np.full((goals.shape[0], 3), np.nan)
     if gt.shape[0] == 0 or goals.shape[0] == 0:
         return out
-    speed, hold, average = _parameters(trial)
-    radius_turn = 0.5 * float(np.hypot(*trial.footprint))
-    intervals = standstill_intervals(gt, speed, hold, radius=radius_turn)
+    speed, hold, average = standstill_parameters(trial)
+    intervals = standstill_intervals(gt, speed, hold, radius=turn_radius(trial))
     t, xy = gt[:, 0], gt[:, 1:3]
     radius = capture_radius(trial)
     away = np.hypot(*(xy - xy[0]).T) > radius
     left_at = t[np.argmax(away)] if away.any() else np.inf
-    if intervals.size:
-        lo = np.searchsorted(t, intervals[:, 0], side="left")
-        hi = np.searchsorted(t, intervals[:, 1], side="right")
-        csum = np.vstack([np.zeros(2), np.cumsum(xy, axis=0)])
-        centres = (csum[hi] - csum[lo]) / (hi - lo)[:, None]
-    else:
-        centres = np.empty((0, 2))
+    centres = interval_centres(gt, intervals)
     cursor = 0
     for i, goal in enumerate(goals):
         if not (trial.stops[i] or trial.measured[i]):

@@ -28,11 +28,11 @@ from isoplan.backends.logs.model import Recording
 from isoplan.backends.replay.segment import Segment, Segmentation
 from isoplan.spec.errors import BackendError
 from isoplan.spec.standstill import (
-    DEFAULT_AVERAGING_TIME,
-    DEFAULT_STANDSTILL_RATIO,
-    DEFAULT_STANDSTILL_TIME,
     capture_radius,
+    interval_centres,
     standstill_intervals,
+    standstill_parameters,
+    turn_radius,
 )
 from isoplan.spec.trial import Trial
 
@@ -54,28 +54,9 @@ class _Rests:
     centres: np.ndarray
 
 
-def _parameters(trial: Trial) -> tuple[float, float, float]:
-    """(standstill_speed, standstill_time, averaging_time) of the trial (clause 5 defaults)."""
-    ev = trial.evaluation
-    return (
-        float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed)),
-        float(ev.get("standstill_time", DEFAULT_STANDSTILL_TIME)),
-        float(ev.get("averaging_time", DEFAULT_AVERAGING_TIME)),
-    )
-
-
-def _turn_radius(trial: Trial) -> float:
-    """Half the footprint diagonal: a turn on the spot is motion (as in ``attained_poses``)."""
-    return 0.5 * float(np.hypot(*trial.footprint))
-
-
 def _rests(gt: np.ndarray, speed: float, hold: float, radius: float) -> _Rests:
     iv = standstill_intervals(gt, speed, hold, radius=radius)
-    t, xy = gt[:, 0], gt[:, 1:3]
-    lo = np.searchsorted(t, iv[:, 0], side="left")
-    hi = np.searchsorted(t, iv[:, 1], side="right")
-    csum = np.vstack([np.zeros(2), np.cumsum(xy, axis=0)])
-    return _Rests(iv, (csum[hi] - csum[lo]) / np.maximum(hi - lo, 1)[:, None])
+    return _Rests(iv, interval_centres(gt, iv))
 
 
 def _label(trial: Trial) -> str:
@@ -89,8 +70,8 @@ def auto_segments(rec: Recording, trials: Sequence[Trial], start_tolerance: floa
     cache: dict[tuple[float, float, float], _Rests] = {}
 
     def rests(trial: Trial) -> _Rests:
-        speed, hold, _ = _parameters(trial)
-        key = (speed, hold, _turn_radius(trial))
+        speed, hold, _ = standstill_parameters(trial)
+        key = (speed, hold, turn_radius(trial))
         if key not in cache:
             cache[key] = _rests(gt, *key)
         return cache[key]
@@ -134,7 +115,7 @@ def auto_segments(rec: Recording, trials: Sequence[Trial], start_tolerance: floa
             found[trial.trial_id] = f"the recording ends before the final standstill of {_label(trial)}"  # fmt: skip
             table.append(f"  {trial.trial_id}: starts at {begin:.2f} s, no final standstill")
             continue
-        _, hold, average = _parameters(trial)
+        _, hold, average = standstill_parameters(trial)
         stop = min(end_rest[1], end_rest[0] + hold + average + TAIL)
         found[trial.trial_id] = Segment(trial.trial_id, rec, t0 + round(begin * 1e9), t0 + round(stop * 1e9), "auto")  # fmt: skip
         table.append(
