@@ -354,7 +354,7 @@ def _defaults(report: ReportData) -> str:
         return "<p>No project [default] was used: every value came from the plan.</p>"
     rows = "".join(
         f"<tr><td><code>{escape(str(d))}</code></td>"
-        f"<td>{escape(_plan_value(str(d), _at(report.plan, d)))}</td></tr>"
+        f"<td>{escape(_default_value(report.plan, str(d)))}</td></tr>"
         for d in report.defaults_used
     )
     return (
@@ -364,12 +364,20 @@ def _defaults(report: ReportData) -> str:
     )
 
 
+def _default_value(plan: Mapping[str, Any], path: str) -> str:
+    """The value a [default] took, with its unit; a null one is derived by the compiler."""
+    value = _at(plan, path)
+    if value is None:
+        return "derived (see the configuration parameters)"
+    return _plan_value(path, value)
+
+
 def _at(plan: Mapping[str, Any], path: Any) -> Any:
-    """The value at a dotted plan path (``tests.pose.trials``), or empty if not in the plan."""
+    """The value at a dotted plan path (``tests.pose.trials``); None if not in the plan."""
     node: Any = plan
     for part in str(path).split("."):
         if not isinstance(node, Mapping) or part not in node:
-            return ""
+            return None
         node = node[part]
     return node
 
