@@ -235,7 +235,12 @@ class RunBag:
         self._string("/isoplan/trial", base, json.dumps({"event": "start", **marker}))
         if rec is not None:
             self._record(rec, base)
-        self._string("/isoplan/trial", base + int(round(duration * 1e9)), json.dumps({"event": "end", **marker}))  # fmt: skip
+        end = {"event": "end", **marker}
+        if rec is not None:
+            end.update(
+                termination=rec.termination, duration=rec.duration, conditions=rec.conditions
+            )
+        self._string("/isoplan/trial", base + int(round(duration * 1e9)), json.dumps(end))
 
     def _record(self, rec: TrialRecord, base: int) -> None:
         for topic, rows, encode in (

@@ -347,6 +347,8 @@ def test_run_bag_markers_round_trip_to_identical_metrics(tmp_path: Path) -> None
 
     trials = [_trial(f"t{k}", k) for k in range(3)] + [_trial("lost", 3)]
     live = [_live_record(t, _drive([(0, 0), a], [2.0, 3.0]), with_map=k == 0) for k, (t, a) in enumerate(zip(trials, ARRIVALS, strict=False))]  # fmt: skip
+    live[1].termination = "aborted_by_robot"  # kept by the end marker, not derived
+    live[1].conditions = {"temperature_degC": 21.5, "battery_pct": 80.0}
     bag = RunBag(tmp_path / "run.mcap", "2026-12-14T10:00:00Z")
     for trial, rec in zip(trials, live, strict=False):
         bag.write_trial(TrialResult(trial, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", rec))  # fmt: skip
@@ -362,6 +364,7 @@ def test_run_bag_markers_round_trip_to_identical_metrics(tmp_path: Path) -> None
         assert b.events == a.events
         assert b.duration == pytest.approx(a.duration, abs=1e-9)
         assert b.termination == a.termination
+        assert b.conditions == a.conditions
         assert b.extras["replay"]["mode"] == "markers"
     np.testing.assert_array_equal(replayed[0].occupancy_map.data, live[0].occupancy_map.data)
     assert replayed[1].occupancy_map is None
