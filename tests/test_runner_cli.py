@@ -46,6 +46,13 @@ def test_run_prints_results_and_run_id_last(tmp_path: Path, capsys) -> None:
 
     code, out, _ = run_cli(capsys, "results", "last", "--store", str(store))
     assert code == 0 and "A_p" in out
+    from isoplan.runner.store import Store
+    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.plan import load_plan
+
+    with Store(store, readonly=True) as db:  # the report lists the [default]s the run used
+        used = db.run(rid).options["defaults_used"]
+    assert used == list(compile_plan(load_plan(small_plan(tmp_path))).defaults_used) and used
 
 
 def test_resume_refuses_a_changed_plan_and_shows_the_change(tmp_path: Path, capsys) -> None:

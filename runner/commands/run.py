@@ -206,6 +206,7 @@ def command(
                     "settings": settings_map,
                     "yes": yes,
                     "fail_fast": fail_fast,
+                    "defaults_used": list(prepared.schedule.defaults_used),
                 },
             )
             run = store.run(rid)
