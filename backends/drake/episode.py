@@ -109,7 +109,7 @@ def build_record(
     setup: SimSetup, trial: Trial, core: RobotCore, run_dir: str | None
 ) -> TrialRecord:
     """Turn what the core observed into a ``TrialRecord`` (attained poses from spec)."""
-    gt = np.asarray(core.rec.ground_truth, dtype=float).reshape(-1, 4)
+    gt = core.take_measurements()
     odo = np.asarray(core.rec.odometry, dtype=float).reshape(-1, 4)
     attained = attained_poses(gt, trial)
     occupancy = None

@@ -125,8 +125,8 @@ class LiveRobot:
         core = self.core
         self._simulator.AdvanceTo(self._simulator.get_context().get_time() + dt)
         rec = core.rec
-        meas, odo, events = tuple(rec.ground_truth), tuple(rec.odometry), tuple(rec.events)
-        rec.ground_truth.clear()
+        meas = tuple(tuple(row) for row in core.take_measurements().tolist())
+        odo, events = tuple(rec.odometry), tuple(rec.events)
         rec.odometry.clear()
         rec.events.clear()
         return LiveState(

@@ -76,9 +76,8 @@ class Behaviour:
 
 @dataclass
 class Recorder:
-    """Samples collected during a run (lists of tuples; converted to arrays at the end)."""
+    """The robot's own records: odometry samples and events (ground truth: take_measurements)."""
 
-    ground_truth: list[tuple[float, float, float, float]] = field(default_factory=list)
     odometry: list[tuple[float, float, float, float]] = field(default_factory=list)
     events: list[Event] = field(default_factory=list)
 
@@ -113,7 +112,7 @@ class RobotCore:
         self._tick_noise = NormalStream(rng["plant"], 5)
         self._lidar_rng = rng["lidar"]
         self._landmark_noise = NormalStream(rng["landmarks"], 2, chunk=512)
-        self._measure_noise = NormalStream(rng["measure"], 3)
+        self._measure_rng = rng["measure"]
         hw = rng["hardware"].standard_normal(2).tolist()
         pl = rng["placement"].standard_normal(3).tolist()
 
@@ -232,7 +231,9 @@ class RobotCore:
         self.detection: dict[str, float] | None = None
         self.settle_time = s.settle_time
         self.rec = Recorder()
-        self._record_ground_truth(0.0, self.x, self.y, self.th)
+        self._truth: list[tuple[float, float, float, float]] = [(0.0, self.x, self.y, self.th)]
+        self.gt_n = 1
+        self.gt_next = self.gt_period
         self.rec.odometry.append((0.0, self.xe, self.ye, math.degrees(self.the)))
 
     @property
@@ -358,10 +359,11 @@ class RobotCore:
         t0 = self.t
         t1 = t0 + dt
         while self.gt_next <= t1 + 1e-9:
-            f = (self.gt_next - t0) / dt
-            self._record_ground_truth(
-                self.gt_next, x0 + f * (x1 - x0), y0 + f * (y1 - y0), th0 + f * (th1 - th0)
-            )
+            tg = self.gt_next
+            f = (tg - t0) / dt
+            self._truth.append((tg, x0 + f * (x1 - x0), y0 + f * (y1 - y0), th0 + f * (th1 - th0)))
+            self.gt_n += 1
+            self.gt_next = self.gt_n * self.gt_period
         # Encoders (wheel rotation, slip unseen) and gyro -> odometry -> EKF predict.
         tpr = self.ticks_per_rad
         el = math.floor(phi_l * tpr + self.enc_sd * s0)
@@ -374,17 +376,19 @@ class RobotCore:
         self.ve += self._f_speed * (ds / dt - self.ve)
         self.ome += self._f_speed * (dth / dt - self.ome)
 
-    def _record_ground_truth(self, t: float, x: float, y: float, th: float) -> None:
-        n = self._measure_noise.row()
-        self.rec.ground_truth.append(
-            (
-                t,
-                x + self.gt_sd_xy * n[0],
-                y + self.gt_sd_xy * n[1],
-                math.degrees(wrap(th)) + self.gt_sd_th * n[2],
-            )
-        )
-        self.gt_next = t + self.gt_period
+    def take_measurements(self) -> np.ndarray:
+        """The measurement system's samples (N, 4) ``t, x, y, theta_deg`` taken since the last
+        call: true poses at the plan's rate plus Gaussian noise of sigma = accuracy / 2."""
+        raw = np.asarray(self._truth, dtype=float).reshape(-1, 4)
+        self._truth.clear()
+        if not len(raw):
+            return raw
+        noise = self._measure_rng.standard_normal((len(raw), 3))
+        out = raw.copy()
+        out[:, 1:3] += self.gt_sd_xy * noise[:, :2]
+        th = (raw[:, 3] + np.pi) % (2.0 * np.pi) - np.pi
+        out[:, 3] = np.degrees(th) + self.gt_sd_th * noise[:, 2]
+        return out
 
     # ----------------------------------------------------------------- localisation
     def _landmark_update(self, ranges: np.ndarray) -> None:
