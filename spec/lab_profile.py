@@ -42,7 +42,9 @@ class Timeouts(_Strict):
     )
     goal: float = Field(120.0, gt=0, description="s allowed to reach one goal.")
     stall: float = Field(
-        3.0, gt=0, description="s at standstill away from the goal -> the trial ends as stopped."
+        3.0,
+        gt=0,
+        description="s at rest away from the goal in an obstacle-detection trial -> stopped.",
     )
     reconnect: float = Field(
         30.0, gt=0, description="s to wait for a silent robot before pausing for the operator."

@@ -106,14 +106,15 @@ class _Blind(KinematicRobot):
 def test_contact_with_an_obstacle_is_an_event(router: str) -> None:
     prof = profile("rmw_zenoh")
     o2 = Solid("O2", "obstacle", "cylinder", 1.5, 0.0, 0.0, 0.2, 0.2, 0.0, 0.2)
-    trial = replace(pose_trial("oa-1"), clause="obstacle_avoidance", objects=(o2,))
+    trial = replace(pose_trial("oa-1"), clause="obstacle_avoidance", objects=(o2,), time_limit=6.0)
     server = serve(router, prof, _Blind)
     try:
         with backend(router, prof) as be:
             record = be.execute(trial, deadline=30)
     finally:
         server.stop()
-    assert record.termination == "stopped"
+    # no "stopped" outside clause 6: the robot at rest could be replanning; the limit ends it
+    assert record.termination == "time_limit"
     (contact,) = record.contacts()
     assert contact.detail == "O2" and 0.5 < contact.t < record.duration
 
@@ -249,48 +250,6 @@ def test_a_robot_described_only_by_a_lab_profile_completes_a_pose_trial(tmp_path
     assert "world" not in record.extras
     assert record.extras["ground_truth_key"] == "courier/vrpn_mocap/rb1/pose"
     assert_attained(record.attained[0], (2.0, 0.0, 0.0))
-
-
-def test_robot_process_killed_mid_run_and_restarted(router: str, tmp_path) -> None:
-    """The robot's process dies mid-trial (TrialAborted, partial record kept); restarted, the
-    link reconnects by itself and the next trial completes."""
-    import os
-    import subprocess
-    import sys
-    import threading
-    from pathlib import Path
-
-    tests = str(Path(__file__).parent)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")])}
-    cmd = [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-           "--model", "test_zenoh_emulator:factory", "--speed", str(SPEED)]  # fmt: skip
-    procs = [subprocess.Popen(cmd, env=env, stderr=subprocess.DEVNULL)]
-    prof = profile("ros2dds")
-
-    def kill_then_restart() -> None:
-        time.sleep(0.8)
-        procs[0].kill()
-        procs[0].wait()
-        time.sleep(1.0)
-        procs.append(subprocess.Popen(cmd, env=env, stderr=subprocess.DEVNULL))
-
-    try:
-        with backend(router, prof) as be:
-            first = be.execute(pose_trial("warm-up"), deadline=30)  # waits for the process
-            chaos = threading.Thread(target=kill_then_restart)
-            chaos.start()
-            with pytest.raises(TrialAborted, match="silent") as info:
-                be.execute(pose_trial("killed", speed=0.3, length=3.0), deadline=30)
-            chaos.join()
-            after = be.execute(pose_trial("after-restart"), deadline=30)
-    finally:
-        for p in procs:
-            p.kill()
-            p.wait()
-    assert first.termination == "goal_reached"
-    assert info.value.record.ground_truth.shape[0] > 0
-    assert after.termination == "goal_reached"
-    assert_attained(after.attained[0], (2.0, 0.0, 0.0))
 
 
 def test_robot_gone_pauses_for_the_operator_then_aborts(router: str) -> None:

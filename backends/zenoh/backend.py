@@ -16,8 +16,8 @@ Per trial (docs/zenoh.md):
    ``standstill_time + averaging_time`` (stop goals, clause 5), or once it enters
    ``pass_through_radius`` (continuous paths, clause 8).
 5. The trial ends when the last goal is reached (``goal_reached``), the robot stands still
-   away from the goal for ``timeouts.stall`` s (``stopped``, e.g. in front of an obstacle,
-   clause 6), or the time limit passes (``time_limit``).
+   away from the goal for ``timeouts.stall`` s in an obstacle-detection trial (``stopped``,
+   clause 6), or the time limit or the goal timeout passes (``time_limit``).
 
 Faults: ground truth silent longer than ``timeouts.ground_truth_gap`` or odometry silent
 longer than ``timeouts.robot_silence`` (wall clock) -> ``TrialAborted`` with the reason and
@@ -51,6 +51,11 @@ from .streams import EventStream, LatestStream, PoseStream
 
 POLL = 0.01
 """s between two checks of the trial loop (wall clock)."""
+STALL_CLAUSES = frozenset({"obstacle_detection"})
+"""Clauses whose trial ends ``stopped`` once the robot rests away from its goal for
+``timeouts.stall`` (clause 6: stopping is the reaction measured). Elsewhere a resting robot
+may be replanning (clauses 7, 9; Nav2 recoveries) and is waited for until the goal timeout
+or the time limit."""
 HEAVY_EVERY = 0.05
 """s (wall clock) between two standstill evaluations of the trial loop."""
 GOAL_MATCH_WAIT = 3.0
@@ -512,7 +517,11 @@ class _TrialRun:
                 if rest is not None:
                     self.events.append(Event(self._trial_t(rest), "goal_reached", str(i)))
                     break
-                stalled = self._stalled_for(timeouts.stall, sent_ns)
+                stalled = (
+                    self._stalled_for(timeouts.stall, sent_ns)
+                    if trial.clause in STALL_CLAUSES
+                    else None
+                )
                 if stalled is not None and d > trial.goal_tolerance:
                     self.events.append(Event(self._trial_t(stalled), "stopped", str(i)))
                     return "stopped"
