@@ -37,6 +37,7 @@ from isoplan.spec.clauses.pose import PoseTest
 from isoplan.spec.errors import Issue, PlanError
 from isoplan.spec.geometry import computed_length_unit
 from isoplan.spec.lab_profile import LabProfile
+from isoplan.spec.metrics.names import check_name
 from isoplan.spec.simulator import SimulatorSettings
 from isoplan.spec.source import Document, dotted, load_document, load_document_text, undotted
 from isoplan.spec.units import (
@@ -292,6 +293,7 @@ class Tests(Model):
 
 def _check_thresholds(value: dict[str, str]) -> dict[str, str]:
     for metric, text in value.items():
+        check_name(metric)
         try:
             check_amount(text)
         except UnitError as exc:

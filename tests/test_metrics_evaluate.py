@@ -98,3 +98,12 @@ def test_ideal_robot_values(results) -> None:
     detection = [m for m in metrics if m.name == "detection_rate"]
     # stopping only at P1, beyond the object: never a reaction in front of it
     assert detection and all(m.value == 0.0 for m in detection)
+
+
+def test_every_result_name_is_in_the_catalogue(results) -> None:
+    """Plans' accept/threshold keys are checked against spec.metrics.names: keep it complete."""
+    from isoplan.spec.metrics.names import METRICS
+
+    _, metrics = results
+    for m in metrics:
+        assert METRICS[m.clause].get(m.name) == m.unit, m

@@ -175,9 +175,16 @@ def test_needs_a_test_and_a_known_standard() -> None:
 
 def test_acceptance_limits_and_diff_thresholds_are_checked() -> None:
     data = full_data()
-    data["tests"]["pose"]["accept"] = {"position_accuracy": "<= 20 mm", "rate": ">= 0.9"}
-    data["diff"] = {"thresholds": {"position_accuracy": "2 mm", "rate": "0.05"}}
+    data["tests"]["pose"]["accept"] = {"position_accuracy": "<= 20 mm", "R_p": "< 0.05 m"}
+    data["diff"] = {"thresholds": {"position_accuracy": "2 mm", "detection_rate": "0.05"}}
     Plan.model_validate(data)
+    data["tests"]["pose"]["accept"] = {"A_pp": "< 20 mm"}  # a misspelt result is no criterion
+    with pytest.raises(Exception, match=r"unknown result name 'A_pp' \(did you mean 'A_p'\?\)"):
+        Plan.model_validate(data)
+    data["tests"]["pose"]["accept"] = {"detection_rate": ">= 0.9"}  # not a clause-5 result
+    with pytest.raises(Exception, match="results of pose: A_p, A_o, R_p, R_o"):
+        Plan.model_validate(data)
+    data["tests"]["pose"]["accept"] = {}
     data["tests"]["pose"]["accept"] = {"position_accuracy": "20 mm"}
     with pytest.raises(Exception, match="position_accuracy: '20 mm' is not a limit"):
         Plan.model_validate(data)
@@ -185,8 +192,11 @@ def test_acceptance_limits_and_diff_thresholds_are_checked() -> None:
     with pytest.raises(Exception, match="unknown unit 'parsecs'"):
         Plan.model_validate(data)
     data = full_data()
-    data["diff"] = {"thresholds": {"x": "2 furlongs"}}
-    with pytest.raises(Exception, match="threshold of x"):
+    data["diff"] = {"thresholds": {"A_p": "2 furlongs"}}
+    with pytest.raises(Exception, match="threshold of A_p"):
+        Plan.model_validate(data)
+    data["diff"] = {"thresholds": {"pose.coverage": "2 %"}}
+    with pytest.raises(Exception, match="unknown result name 'pose.coverage'"):
         Plan.model_validate(data)
 
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from isoplan.runner.report.names import canonical
 from isoplan.runner.report.plan_units import unit_at, with_unit
 from isoplan.runner.report.quantities import amount_in, is_relative, split_limit
+from isoplan.spec.metrics.names import canonical
 from isoplan.spec.units import UnitError
 
 

@@ -16,9 +16,9 @@ from typing import Any, Literal
 
 from isoplan.runner.diff.stats import LocationMethod, classify, compare_samples, holm
 from isoplan.runner.report.data import MetricRow, Provenance, ReportData
-from isoplan.runner.report.names import canonical
 from isoplan.runner.report.quantities import amount_in, is_relative
 from isoplan.spec.errors import UsageError
+from isoplan.spec.metrics.names import canonical
 from isoplan.spec.units import UnitError
 
 Mark = Literal[

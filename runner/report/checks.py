@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from isoplan.runner.report.data import Acceptance, ClauseSection, MetricRow
-from isoplan.runner.report.names import canonical
+from isoplan.spec.metrics.names import canonical
 
 
 def base_configuration(metric_configuration: str) -> str:

@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterator, Mapping
 from contextvars import ContextVar
 from typing import Annotated, Any, ClassVar, Literal
 
+from isoplan.spec.metrics.names import check_name
 from isoplan.spec.units import MASS as _MASS
 from isoplan.spec.units import (
     Duration,
@@ -234,6 +235,7 @@ class TestSection(Model):
     @classmethod
     def _limits(cls, value: dict[str, str]) -> dict[str, str]:
         for metric, text in value.items():
+            check_name(metric, getattr(cls, "clause", None) or None)
             try:
                 check_limit(text)
             except UnitError as exc:
