@@ -117,7 +117,7 @@ def test_evaluate_clause_8() -> None:
     # (3.975 - y, y + 0.025): barycentre at sqrt(2) (0.2 + 0.025) from the corner
     assert ms["AT_p"].value == pytest.approx(math.sqrt(2) * 0.225, abs=1e-9)
     assert ms["RT_p"].n == 3 and ms["RT_p"].ci_low is not None
-    assert all(m.unit in ("m", "deg") and m.version == "8-1" for m in ms.values())
+    assert all(m.unit in ("m", "deg") and m.version == "8-2" for m in ms.values())
 
 
 def test_heading_beyond_a_corner_refers_to_the_incoming_leg_whatever_the_rounding() -> None:
@@ -129,3 +129,23 @@ def test_heading_beyond_a_corner_refers_to_the_incoming_leg_whatever_the_roundin
         moved = np.column_stack([samples[:, :2] @ rot + [1.0, 32.0], samples[:, 2] + phi])
         r = path_deviation(L_PATH @ rot + [1.0, 32.0], moved)
         assert r.heading_error == pytest.approx([0.0, 0.0], abs=1e-9), phi
+
+
+def test_closed_path_stops_short_of_its_end_without_a_spurious_crossing() -> None:
+    """A rectangle run that ends 7 mm short of P0: its last station's normal (the x axis)
+    is crossed only by the first leg, metres away; that is not the attained path there."""
+    rect = np.array([[0.0, 0.0], [5.0, 0.0], [5.0, 3.0], [0.0, 3.0], [0.0, 0.0]])
+    s = np.linspace(0.0, 16.0, 3201)
+    runs = []
+    for dy in (0.004, 0.008, 0.006):
+        pts = np.array([np.interp(s, [0, 5, 8, 13, 16], rect[:, 0]),
+                        np.interp(s, [0, 5, 8, 13, 16], rect[:, 1])]).T  # fmt: skip
+        pts[:, 1] += np.where(s < 16.0 - 1e-9, dy * np.sin(s * 7.0), 0.0)  # wavy, crosses y=0
+        pts[-1] = [0.0, 0.007]
+        runs.append(pts)
+    acc = path_accuracy(rect, runs, 0.1, max_offset=0.5)
+    assert acc.AT_p < 0.01 and acc.RT_p < 0.03
+    assert not np.any(np.all(np.isclose(acc.stations, [0.0, 0.0]), axis=1))  # ends left out
+    # without the gate a far crossing would be taken at the final station: never so now
+    far = station_crossings(np.array([[0.0, 0.0]]), np.array([[0.0, -1.0]]), runs[0][2000:], 0.5)
+    assert np.isnan(far).all()

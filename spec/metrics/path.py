@@ -8,8 +8,10 @@ from the straight parts.
 
 Across trials (ISO 9283 style): stations every ``station_spacing`` along the commanded
 path; at each station the attained paths cross the line normal to the path (the bisector
-of the two legs at a vertex); the crossing nearest the command point is used. Over the
-stations crossed by every trial: AT_p = max_i |barycentre_i - c_i| and
+of the two legs at a vertex); the crossing nearest the command point is used, and only
+within ``corner_zone`` of it (a crossing farther away belongs to another part of the path).
+The stations at the path's start and end are left out: the robot rests there, its attained
+path begins or ends rather than crosses. Over the stations crossed by every trial: AT_p = max_i |barycentre_i - c_i| and
 RT_p = max_i (l̄_i + 3 S_li), l_ij = |crossing_ij - barycentre_i|.
 """
 
@@ -38,7 +40,7 @@ from isoplan.spec.metrics.geometry import (
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "path_deviation"
-VERSION = "8-1"
+VERSION = "8-2"
 STATION_CELLS = 2_000_000
 """Upper bound of stations × samples held at once by :func:`station_crossings`."""
 
@@ -187,12 +189,16 @@ def stations(command_path: np.ndarray, spacing: float) -> tuple[np.ndarray, np.n
 
 
 def station_crossings(
-    points: np.ndarray, tangents: np.ndarray, trajectory: np.ndarray
+    points: np.ndarray,
+    tangents: np.ndarray,
+    trajectory: np.ndarray,
+    max_offset: float = np.inf,
 ) -> np.ndarray:
     """Per station, the crossing (x, y) of the trajectory with the station's normal line.
 
     Crossings are linearly interpolated between consecutive samples on opposite sides; the
-    one nearest the station point is kept; NaN where the trajectory never crosses.
+    one nearest the station point is kept if it lies within ``max_offset`` (m) of it; NaN
+    where the trajectory never crosses there.
     """
     c = np.asarray(points, dtype=float)
     t = np.asarray(tangents, dtype=float)
@@ -213,7 +219,8 @@ def station_crossings(
             lam = np.where(cross, a0 / np.where(cross & (a0 != a1), a0 - a1, 1.0), 0.0)
         qx = px[:-1] + lam * dpx
         qy = py[:-1] + lam * dpy
-        b = np.where(cross, np.abs((qx - cx) * -ty + (qy - cy) * tx), np.inf)
+        b = np.abs((qx - cx) * -ty + (qy - cy) * tx)
+        b = np.where(cross & (b <= max_offset), b, np.inf)
         j = np.argmin(b, axis=1)
         rows = np.arange(b.shape[0])
         hit = np.isfinite(b[rows, j])
@@ -243,13 +250,20 @@ class PathAccuracy:
 
 
 def path_accuracy(
-    command_path: np.ndarray, trajectories: Sequence[np.ndarray], spacing: float
+    command_path: np.ndarray,
+    trajectories: Sequence[np.ndarray],
+    spacing: float,
+    max_offset: float = np.inf,
 ) -> PathAccuracy:
-    """ISO 9283-style AT_p and RT_p over the stations crossed by every trial (n >= 2)."""
+    """ISO 9283-style AT_p and RT_p over the interior stations crossed by every trial (n >= 2)
+    within ``max_offset`` of the station (see the module docstring)."""
     if len(trajectories) < 2:
         raise MetricError(f"path repeatability needs at least 2 trials, got {len(trajectories)}")
     pts, tan = stations(command_path, spacing)
-    x = np.stack([station_crossings(pts, tan, tr) for tr in trajectories])
+    ends = clean_polyline(command_path)[[0, -1]]
+    interior = np.hypot(*(pts[:, None, :] - ends[None]).transpose(2, 0, 1)).min(axis=1) > 1e-9
+    pts, tan = pts[interior], tan[interior]
+    x = np.stack([station_crossings(pts, tan, tr, max_offset) for tr in trajectories])
     ok = np.isfinite(x).all(axis=(0, 2))
     if not ok.any():
         raise MetricError("no station is crossed by every trial's attained path")
@@ -296,7 +310,7 @@ def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> 
                                     name=name, unit=unit, version=VERSION, better="lower"))  # fmt: skip
     if len(trajectories) >= 2:
         try:
-            acc = path_accuracy(path, trajectories, spacing)
+            acc = path_accuracy(path, trajectories, spacing, max_offset=zone)
         except MetricError:
             acc = None
         if acc is not None:
