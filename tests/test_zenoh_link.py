@@ -75,3 +75,11 @@ def test_tls_and_password_reach_the_zenoh_configuration(tmp_path: Path) -> None:
     finally:
         sub.undeclare()
         router.close()
+
+
+def test_nobody_at_the_endpoint_is_backend_unavailable() -> None:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    with pytest.raises(BackendUnavailable, match=f"cannot open Zenoh session client \\(connect {endpoint}\\)"):  # fmt: skip
+        open_session(LinkSettings.from_settings({"connect": endpoint, "open_timeout": 0.3}))

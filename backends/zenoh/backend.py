@@ -381,20 +381,22 @@ class _TrialRun:
     def _await_link(self) -> None:
         """Wait for ground truth (and odometry) to flow; pause for the operator if not."""
         timeouts = self.profile.timeouts
-        needed = [s for s in (self.b.ground_truth, self.b.odom) if s is not None]
+        needed = [(self.b.ground_truth, timeouts.ground_truth_gap)]
+        if self.b.odom is not None:
+            needed.append((self.b.odom, timeouts.robot_silence))
         asked = False
         while True:
             end = time.monotonic() + timeouts.reconnect
+            next_offer = 0.0
             while time.monotonic() < end:
                 self._check(during_trial=False)
-                if all(s.silent_for() <= timeouts.ground_truth_gap for s in needed):
+                if all(s.silent_for() <= limit for s, limit in needed):
                     return
-                if self.world is None:
+                if self.world is None and time.monotonic() >= next_offer:
                     self.world = self.b._offer_trial(self.trial)
+                    next_offer = time.monotonic() + 0.25
                 self._sleep()
-            silent = ", ".join(
-                s.topic for s in needed if s.silent_for() > timeouts.ground_truth_gap
-            )
+            silent = ", ".join(s.topic for s, limit in needed if s.silent_for() > limit)
             if asked:
                 raise TrialAborted(
                     f"trial {self.trial.trial_id}: robot unreachable: no data on {silent} "
@@ -545,7 +547,7 @@ class _TrialRun:
             "ground_truth_key": b.ground_truth.key,
             "ground_truth_samples": int(t.size),
             "ground_truth_out_of_order": int(b.ground_truth.out_of_order),
-            "ground_truth_receive_offset_s": [round(float(v), 6) for v in latency],
+            "ground_truth_receive_offset_us": np.round(latency * 1e6).astype(np.int64).tolist(),
         }
         if t.size:
             recv_gaps = np.diff(gt_rows[:, 0]) / 1e9 if t.size > 1 else np.zeros(1)
@@ -581,7 +583,11 @@ class _TrialRun:
             odometry=odometry,
             events=tuple(events),
             occupancy_map=self._map(),
-            conditions={key: float(s.value) for key, s in b.sensors.items() if s.value is not None},
+            conditions={
+                key: float(s.value)
+                for key, s in b.sensors.items()
+                if s.value is not None and math.isfinite(s.value)  # BatteryState: NaN = unknown
+            },
             extras=extras,
         )
 
