@@ -151,3 +151,34 @@ def test_faults_mid_run_are_infrastructure_errors_and_the_run_goes_on(
     assert len(reasons) == 1 and reason in reasons[0]
     for _, rec in got:
         assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.05
+
+
+def test_mapping_plan_exports_the_robots_map_over_zenoh(router: str, tmp_path: Path) -> None:
+    """Clause 10: the OccupancyGrid crosses the link; the map metrics match the simulator's."""
+    from isoplan.runner.store import Store
+
+    plan = PLANS / "mapping.yaml"
+    assert run(plan, tmp_path / "drake.db") == 0
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+         "--plan", str(plan), "--speed", SPEED],
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router)
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    assert code == 0
+    ((row, rec),) = records(tmp_path / "zenoh.db")
+    assert row.outcome == "completed" and rec.occupancy_map is not None
+    assert rec.occupancy_map.data.ndim == 2 and rec.occupancy_map.resolution > 0
+
+    def metric(store: Path, name: str) -> float:
+        with Store(str(store)) as st:
+            return next(m.value for m in st.metrics(st.run("last").id) if m.name == name)
+
+    for name, tolerance in (("coverage", 0.05), ("pair_error_mean", 0.02), ("cell_distance_mean", 0.02)):  # fmt: skip
+        assert metric(tmp_path / "zenoh.db", name) == pytest.approx(
+            metric(tmp_path / "drake.db", name), abs=tolerance
+        )

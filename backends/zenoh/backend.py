@@ -60,6 +60,8 @@ HEAVY_EVERY = 0.05
 """s (wall clock) between two standstill evaluations of the trial loop."""
 GOAL_MATCH_WAIT = 3.0
 """s to wait for the robot's goal subscriber before a goal is published."""
+MAP_WAIT = 10.0
+"""s (wall clock) to wait after a mapping trial for a map newer than the robot's arrival."""
 ARRIVAL_MARGIN = 0.1
 """s of trial clock recorded beyond standstill + averaging time, so the average is complete."""
 
@@ -277,17 +279,18 @@ class _TrialRun:
         self.wall_deadline = wall_deadline
         self.profile = backend.profile
         ev = trial.evaluation
-        from isoplan.spec.standstill import DEFAULT_STANDSTILL_RATIO
+        from isoplan.spec import standstill as ss
 
-        self.still_speed = float(ev.get("standstill_speed", DEFAULT_STANDSTILL_RATIO * trial.speed))
-        self.hold = float(ev.get("standstill_time", 1.0))
-        self.average = float(ev.get("averaging_time", 0.5))
+        self.still_speed = float(
+            ev.get("standstill_speed", ss.DEFAULT_STANDSTILL_RATIO * trial.speed)
+        )
+        self.hold = float(ev.get("standstill_time", ss.DEFAULT_STANDSTILL_TIME))
+        self.average = float(ev.get("averaging_time", ss.DEFAULT_AVERAGING_TIME))
         self.radius = self.profile.pass_through_radius or trial.pass_through_radius
         self.events: list[Event] = []
         self.pre_events: list[str] = []
         self.t0_ns: int | None = None
         self.world: str | None = None
-        self.map_before: Any = None
 
     # checks --------------------------------------------------------------------------
 
@@ -321,6 +324,8 @@ class _TrialRun:
                 )
 
     def _abort(self, reason: str) -> None:
+        """Raise ``TrialAborted``; what was measured so far rides along as ``exc.record``
+        (termination ``aborted``), so a runner can keep it."""
         exc = TrialAborted(f"trial {self.trial.trial_id}: {reason}")
         if self.t0_ns is not None:
             exc.record = self._record("aborted")  # type: ignore[attr-defined]
@@ -478,9 +483,22 @@ class _TrialRun:
             self._sleep()
         latest = b.ground_truth.latest()
         self.t0_ns = latest[0]
-        self.map_before = b.map.value if b.map is not None else None
         termination = self._drive()
+        if trial.clause == "mapping" and b.map is not None:
+            self._await_fresh_map()
         return self._record(termination)
+
+    def _await_fresh_map(self) -> None:
+        """Clause 10: wait up to ``MAP_WAIT`` s for a map published after the robot stopped,
+        so the exported map includes the end of the loop (else the newest one is taken)."""
+        since = time.time_ns()
+        end = min(time.monotonic() + MAP_WAIT, self.wall_deadline)
+        while time.monotonic() < end:
+            self.b._check_protocol()
+            last = self.b.map.last_receive_ns
+            if last is not None and last > since:
+                return
+            self._sleep()
 
     def _drive(self) -> str:
         """Send the goals in order; return the termination (``TrialRecord.termination``)."""
