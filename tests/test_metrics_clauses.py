@@ -258,3 +258,24 @@ def test_a_failed_trial_without_ground_truth_counts_as_failure() -> None:
     assert by[("obstacle_detection", "detection_rate")].value == 0.0
     assert by[("narrow_passage", "success_rate")].value == 0.0
     assert ("narrow_passage", "narrowest_width_passed") not in by
+
+
+def test_noise_on_the_acceleration_ramp_is_no_reaction() -> None:
+    """A slow ramp 0.85 -> 1 m/s wobbling across 0.9 v_a (the windowed speed dips back
+    below it at t = 0.79 s), then a cruise into an unseen object 8 m ahead: without the
+    hysteresis the wobble would read as a reaction."""
+    far = Solid("O1", "obstacle", "cylinder", 8.035, 0.0, 0.0, 0.07, 0.07, 0.0, 0.4)
+    t = make_trial(trial_id="ramp", clause="obstacle_detection", configuration_key="O1",
+                   objects=(far,), speed=1.0,
+                   evaluation={"speed_drop_ratio": 0.9, "lateral_offset": 0.1,
+                               "standstill_speed": 0.01, "standstill_time": 1.0})  # fmt: skip
+    time = np.arange(0, 12 * HZ + 1) / HZ
+    v = np.interp(time, [0.0, 0.4, 4.4, 12.0], [0.0, 0.85, 1.0, 1.0])
+    v += np.where((time > 0.4) & (time < 4.4), 0.04 * np.sin(2 * np.pi * (time - 0.4)), 0.0)
+    x = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(time))])
+    x = np.minimum(x, 7.6)  # stopped by the object it ran into
+    run = np.column_stack([time, x, np.zeros((time.size, 2))])
+    contact = Event(float(time[np.argmax(x >= 7.6)]), "contact", "O1")
+    assert {m.name: m for m in evaluate([(t, make_record(t, run, events=(contact,)))])}[
+        "detection_rate"
+    ].value == 0.0

@@ -4,8 +4,9 @@ Per trial, from the ground truth:
 
 - speed v = :func:`isoplan.spec.standstill.robust_speed` (displacement over a window);
   approach speed v_a = median of v over the samples with v >= 0.5 max(v) (the cruise);
-- reaction = the first sample, after v first reached ``speed_drop_ratio`` × v_a, at which v
-  drops below ``speed_drop_ratio`` × v_a, or the first sample at which the lateral offset from
+- reaction = the first sample, after v first reached (1 + ``speed_drop_ratio``) / 2 × v_a
+  (hysteresis, so noise on the acceleration ramp is no reaction), at which v drops below
+  ``speed_drop_ratio`` × v_a, or the first sample at which the lateral offset from
   the path exceeds ``lateral_offset`` (whichever comes first), provided the evidence for it
   precedes the first contact (the reaction sample plus half the speed window, which looks
   that far ahead, is earlier than the contact: a robot stopped by the collision itself has
@@ -67,8 +68,9 @@ def reaction_index(
         return None
     approach = float(np.median(v[v >= 0.5 * v.max()]))
     threshold = speed_drop_ratio * approach
+    armed = 0.5 * (1.0 + speed_drop_ratio) * approach  # hysteresis: noise on the ramp-up
     candidates = []
-    reached = np.flatnonzero(v >= threshold)
+    reached = np.flatnonzero(v >= armed)
     if reached.size:
         slow = np.flatnonzero(v[reached[0] :] < threshold)
         if slow.size:
