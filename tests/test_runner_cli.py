@@ -217,3 +217,11 @@ def test_every_shipped_plan_runs_on_the_fake_backend(tmp_path: Path, capsys, pla
         n_metrics = db.execute("SELECT COUNT(*) FROM metrics").fetchone()[0]
     assert pending == 0 and infra == [] and n_metrics > 0
     assert out.strip().splitlines()[-1].startswith("run: ")
+
+
+@pytest.mark.drake
+def test_bad_backend_settings_fail_before_the_run_is_recorded(tmp_path: Path, capsys) -> None:
+    store = tmp_path / "s.db"
+    code, _, err = run_cli(capsys, "run", str(ROOT / "plans" / "pose.yaml"), "--profile", "nope", "--store", str(store))  # fmt: skip
+    assert code == 2 and "unknown simulator profile 'nope'" in err and "nominal" in err
+    assert not store.exists()
