@@ -17,8 +17,8 @@ pytest.importorskip("ompl")
 from isoplan.backends.base import BackendOptions, Capability  # noqa: E402
 from isoplan.backends.drake import DrakeBackend  # noqa: E402
 from isoplan.backends.drake import scenarios as sc  # noqa: E402
-from isoplan.backends.drake.mapping import read_map_server  # noqa: E402
 from isoplan.backends.drake.robot import FacilitySpec, Landmark, SimSetup  # noqa: E402
+from isoplan.backends.logs.map_server import read_map_server  # noqa: E402
 from isoplan.spec.simulator import SimulatorSettings  # noqa: E402
 
 pytestmark = pytest.mark.drake

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 from isoplan.backends.drake.lidar import Lidar
 from isoplan.backends.drake.localisation import PoseEKF, wrap
-from isoplan.backends.drake.mapping import OccupancyMapper, read_map_server, write_map_server
+from isoplan.backends.drake.mapping import OccupancyMapper
 from isoplan.backends.drake.obstacles import ObstacleMemory
 from isoplan.backends.drake.world import World, points_in_rectangles
+from isoplan.backends.logs.map_server import read_map_server, write_map_server
 from isoplan.spec.trial import Solid
 
 

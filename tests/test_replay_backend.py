@@ -209,7 +209,7 @@ def test_manifest_errors_are_located(tmp_path: Path) -> None:
 
 
 def test_manifest_map_and_quoted_ids(tmp_path: Path) -> None:
-    from isoplan.backends.drake.mapping import write_map_server
+    from isoplan.backends.logs.map_server import write_map_server
 
     _write_csv(tmp_path / "loop.csv", _drive([(0, 0), (5, 0)], [1.0, 2.0]))
     data = np.array([[0, 100], [100, -1]], np.int8)

@@ -311,8 +311,7 @@ def test_map_server_errors(tmp_path: Path) -> None:
 
 
 def test_map_server_reads_what_the_drake_backend_exports(tmp_path: Path) -> None:
-    from isoplan.backends.drake.mapping import write_map_server
-    from isoplan.backends.logs.map_server import read_map_server
+    from isoplan.backends.logs.map_server import read_map_server, write_map_server
     from isoplan.spec.trial import OccupancyGrid
 
     data = np.array([[0, 100, -1, 0], [100, 100, 0, -1]], np.int8)

@@ -76,7 +76,7 @@ def test_drake_run_replays_to_identical_metrics(tmp_path: Path, plan: str) -> No
 
 def _export_tum(store: Path, run_id: str, out: Path, t0: float) -> Path:
     """What a lab brings from outside: one TUM file per trial (+ map_server maps), a manifest."""
-    from isoplan.backends.drake.mapping import write_map_server
+    from isoplan.backends.logs.map_server import write_map_server
 
     lines = []
     with Store(str(store)) as db:

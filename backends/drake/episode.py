@@ -123,7 +123,7 @@ def build_record(
     if core.mapper is not None:
         occupancy = core.mapper.grid()
         if run_dir:
-            from isoplan.backends.drake.mapping import write_map_server
+            from isoplan.backends.logs.map_server import write_map_server
 
             stem = os.path.join(run_dir, "maps", trial.trial_id)
             extras["map_files"] = list(write_map_server(occupancy, stem))

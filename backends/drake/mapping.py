@@ -2,14 +2,12 @@
 
 Log-odds grid: every return marks its cell occupied, the cells the beam crossed free; since
 the scans are placed at the robot's own pose estimate, localisation drift shows in the map.
-``write_map_server`` exports the ROS map_server convention (YAML + binary PGM, row 0 of the
-image = the top of the map, ``negate: 0``, thresholds 0.65 / 0.196).
+The export to the ROS map_server convention is :func:`isoplan.backends.logs.map_server.write_map_server`.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 from isoplan.spec.trial import OccupancyGrid
@@ -69,55 +67,3 @@ class OccupancyMapper:
         return OccupancyGrid(
             data=data, resolution=self.resolution, origin=(self.origin[0], self.origin[1], 0.0)
         )
-
-
-def write_map_server(
-    grid: OccupancyGrid, stem: str, *, occupied_thresh: float = 0.65, free_thresh: float = 0.196
-) -> tuple[str, str]:
-    """Write ``<stem>.pgm`` and ``<stem>.yaml`` (ROS map_server, trinary); returns both paths."""
-    os.makedirs(os.path.dirname(stem) or ".", exist_ok=True)
-    data = np.asarray(grid.data)
-    img = np.full(data.shape, 205, dtype=np.uint8)  # unknown
-    occ = data >= 0
-    prob = np.where(occ, data, 0) / 100.0
-    img[occ & (prob >= occupied_thresh)] = 0
-    img[occ & (prob <= free_thresh)] = 254
-    img = img[::-1]  # image row 0 is the top (max y)
-    pgm = stem + ".pgm"
-    with open(pgm, "wb") as fh:
-        fh.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii"))
-        fh.write(img.tobytes())
-    yaml_path = stem + ".yaml"
-    ox, oy, oth = grid.origin
-    with open(yaml_path, "w", encoding="utf-8") as fh:
-        fh.write(
-            f"image: {os.path.basename(pgm)}\n"
-            f"mode: trinary\n"
-            f"resolution: {grid.resolution:.6g}\n"
-            f"origin: [{ox:.6g}, {oy:.6g}, {math.radians(oth):.6g}]\n"
-            f"negate: 0\n"
-            f"occupied_thresh: {occupied_thresh}\n"
-            f"free_thresh: {free_thresh}\n"
-        )
-    return yaml_path, pgm
-
-
-def read_map_server(yaml_path: str) -> OccupancyGrid:
-    """Read a map written by ``write_map_server`` back (for tests and the replay side)."""
-    import yaml
-
-    with open(yaml_path, encoding="utf-8") as fh:
-        meta = yaml.safe_load(fh)
-    pgm = os.path.join(os.path.dirname(yaml_path), meta["image"])
-    with open(pgm, "rb") as fh:
-        raw = fh.read()
-    parts = raw.split(b"\n", 3)
-    w, h = (int(v) for v in parts[1].split())
-    img = np.frombuffer(parts[3], dtype=np.uint8).reshape(h, w)[::-1]
-    data = np.full((h, w), -1, dtype=np.int8)
-    data[img == 0] = 100
-    data[img == 254] = 0
-    ox, oy, oth = meta["origin"]
-    return OccupancyGrid(
-        data=data, resolution=float(meta["resolution"]), origin=(ox, oy, math.degrees(oth))
-    )

@@ -6,11 +6,13 @@ The map_server convention: ``image`` (relative to the YAML), ``resolution`` (m/c
 ``p = (255 - v) / 255`` (``v / 255`` when negated): ``p > occupied_thresh`` -> 100,
 ``p < free_thresh`` -> 0, otherwise unknown (-1) in trinary mode or the scaled value
 1..99 in scale mode; raw mode keeps ``v``. Image row 0 is the top of the map.
+:func:`write_map_server` writes the trinary form (binary PGM, ``negate: 0``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
 
@@ -23,10 +25,11 @@ _PNM_HEADER = re.compile(
 )
 
 
-def read_map_server(yaml_path: Path) -> OccupancyGrid:
+def read_map_server(yaml_path: str | Path) -> OccupancyGrid:
     """Read a map_server YAML and its image; raises ``BackendProtocolError`` when malformed."""
     import yaml
 
+    yaml_path = Path(yaml_path)
     try:
         meta = yaml.safe_load(yaml_path.read_text(encoding="utf-8"))
         image = yaml_path.parent / str(meta["image"])
@@ -88,3 +91,35 @@ def _image(path: Path) -> np.ndarray:
         if values.size != w * h:
             raise BackendProtocolError(f"{path}: ASCII PGM holds {values.size} values, header says {w} x {h}")  # fmt: skip
     return values.reshape(h, w).astype(np.float64) * (255.0 / maxval)
+
+
+def write_map_server(
+    grid: OccupancyGrid, stem: str, *, occupied_thresh: float = 0.65, free_thresh: float = 0.196
+) -> tuple[str, str]:
+    """Write ``<stem>.pgm`` and ``<stem>.yaml`` (ROS map_server, trinary); returns both paths:
+    occupancy >= ``occupied_thresh`` -> 0 (black), <= ``free_thresh`` -> 254, else 205."""
+    os.makedirs(os.path.dirname(stem) or ".", exist_ok=True)
+    data = np.asarray(grid.data)
+    img = np.full(data.shape, 205, dtype=np.uint8)  # unknown
+    occ = data >= 0
+    prob = np.where(occ, data, 0) / 100.0
+    img[occ & (prob >= occupied_thresh)] = 0
+    img[occ & (prob <= free_thresh)] = 254
+    img = img[::-1]  # image row 0 is the top (max y)
+    pgm = stem + ".pgm"
+    with open(pgm, "wb") as fh:
+        fh.write(f"P5\n{img.shape[1]} {img.shape[0]}\n255\n".encode("ascii"))
+        fh.write(img.tobytes())
+    yaml_path = stem + ".yaml"
+    ox, oy, oth = grid.origin
+    with open(yaml_path, "w", encoding="utf-8") as fh:
+        fh.write(
+            f"image: {os.path.basename(pgm)}\n"
+            f"mode: trinary\n"
+            f"resolution: {grid.resolution:.6g}\n"
+            f"origin: [{ox:.6g}, {oy:.6g}, {math.radians(oth):.6g}]\n"
+            f"negate: 0\n"
+            f"occupied_thresh: {occupied_thresh}\n"
+            f"free_thresh: {free_thresh}\n"
+        )
+    return yaml_path, pgm
