@@ -182,3 +182,45 @@ def test_mapping_plan_exports_the_robots_map_over_zenoh(router: str, tmp_path: P
         assert metric(tmp_path / "zenoh.db", name) == pytest.approx(
             metric(tmp_path / "drake.db", name), abs=tolerance
         )
+
+
+def test_pose_plan_on_a_robot_known_only_by_its_lab_profile(tmp_path: Path) -> None:
+    """The issue's acceptance check in small: a robot emulator that knows nothing of isoplan
+    (ros2dds keys under a bridge namespace, its own mocap body, no operator channel, never
+    reset between trials) completes a pose plan from a lab profile alone; the backend drives
+    it back to P0 before the second trial."""
+    from isoplan.backends.zenoh.simrobot import SimRobotServer, SimSettings
+    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.lab_profile import load_lab_profile
+    from isoplan.spec.plan import load_plan
+    from test_zenoh_emulator import factory
+
+    plan = small_plan(tmp_path, "pose")
+    profile = tmp_path / "lab.yaml"
+    profile.write_text(
+        "namespace: courier\ntopics: {ground_truth: vrpn_mocap/courier_x/pose, map: null}\n"
+    )
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    first = compile_plan(load_plan(str(plan))).trials[0]
+    robot = SimRobotServer(
+        LinkSettings(connect=(), listen=(endpoint,), mode="peer"),
+        load_lab_profile(str(profile)),
+        factory=factory,
+        settings=SimSettings(speed_factor=float(SPEED)),
+        world=first,
+        operator_channel=False,
+    ).start()
+    try:
+        code = run(plan, tmp_path / "lab.db", "--backend", "zenoh", "--connect", endpoint,
+                   "--profile", str(profile), "--retries", "0")  # fmt: skip
+    finally:
+        robot.stop()
+    assert code == 0
+    got = records(tmp_path / "lab.db")
+    assert [row.outcome for row, _ in got] == ["completed", "completed"]
+    assert robot.goals_received == 3  # P1; back to P0; P1
+    for _, rec in got:
+        assert rec.extras["ground_truth_key"] == "courier/vrpn_mocap/courier_x/pose"
+        assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.01

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import pytest
 from isoplan.backends import rosio
 from isoplan.backends.zenoh.keys import encode_attachment
@@ -94,3 +95,12 @@ def test_latest_and_event_streams() -> None:
     assert events.since(0) == [(5, "contact", "O2")]
     events(sample(rosio.serialize(rosio.string_msg("not json"))))
     assert "isoplan event" in str(events.error)
+
+
+def test_unstamped_samples_take_their_receive_time() -> None:
+    s = stream()
+    s(sample(pose(0, 1.0)))
+    s(sample(pose(0, 2.0)))
+    stamps, rows = s.since(0)
+    assert s.n == 2 and s.unstamped == 2 and stamps[1] > stamps[0]
+    assert np.abs(stamps - rows[:, 0]).max() < 1e3  # ns; receive times are kept as float64

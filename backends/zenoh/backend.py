@@ -565,6 +565,7 @@ class _TrialRun:
             "ground_truth_key": b.ground_truth.key,
             "ground_truth_samples": int(t.size),
             "ground_truth_out_of_order": int(b.ground_truth.out_of_order),
+            "ground_truth_unstamped": int(b.ground_truth.unstamped),
             "ground_truth_receive_offset_us": np.round(latency * 1e6).astype(np.int64).tolist(),
         }
         if t.size:

@@ -5,7 +5,8 @@ a ``BackendProtocolError`` naming the topic and the key, raised by the backend a
 check, so a bad publisher never goes unnoticed and never crashes the callback thread.
 Pose samples keep the capture stamp (``header.stamp``) and the receive time side by side;
 samples whose stamp goes backwards are dropped and counted (ISO 18646-2 5.3: the
-measurement is a time series of one system).
+measurement is a time series of one system); an unstamped sample (stamp 0) takes its
+receive time, and is counted too.
 """
 
 from __future__ import annotations
@@ -86,6 +87,7 @@ class PoseStream(_Base):
         )
         self._alloc(4096)
         self.out_of_order = 0
+        self.unstamped = 0
 
     def _alloc(self, capacity: int) -> None:
         self._stamps = np.zeros(capacity, dtype=np.int64)
@@ -96,6 +98,9 @@ class PoseStream(_Base):
     def _take(self, msg: Any, recv_ns: int) -> None:
         stamp, x, y, th = self._decode(msg)
         with self.lock:
+            if stamp == 0:  # an unstamped publisher: the receive time is all there is
+                stamp = recv_ns
+                self.unstamped += 1
             n = self.n
             if n and stamp <= self._stamps[n - 1]:
                 self.out_of_order += 1
@@ -118,6 +123,7 @@ class PoseStream(_Base):
                 self.last_receive_ns = None
             self.n = 0
             self.out_of_order = 0
+            self.unstamped = 0
             self.lost = 0
 
     def latest(self) -> tuple[int, float, float, float] | None:
