@@ -228,7 +228,9 @@ class TestSection(Model):
     )
     accept: dict[str, str] = spec_field(
         default_factory=dict,
-        description="Acceptance criteria: metric name -> expression such as '< 20 mm' (JUnit).",
+        description="Acceptance criteria for the report's JUnit file: result name of this "
+        "clause (docs/metrics.md; ISO symbols such as A_p or spelled-out names such as "
+        "position_accuracy) -> limit such as '< 20 mm' or '>= 0.9'.",
     )
 
     @field_validator("accept")
