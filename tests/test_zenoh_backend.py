@@ -38,7 +38,7 @@ def free_endpoint() -> str:
         return f"tcp/127.0.0.1:{s.getsockname()[1]}"
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def router() -> Iterator[str]:
     endpoint = free_endpoint()
     session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
