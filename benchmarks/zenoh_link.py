@@ -1,9 +1,10 @@
 """Ground truth over the zenoh link: loss and added latency on loopback.
 
 A publisher process sends motion-capture ``geometry_msgs/PoseStamped`` samples at 1 kHz
-(rmw_zenoh keys with the 33-byte attachment, ``CongestionControl.BLOCK``) to the zenoh
-backend's own receive path (``PoseStream``) in this process, through a router-mode
-session; sequence numbers make every loss visible. The added latency of a sample is its
+(rmw_zenoh keys with the 33-byte attachment, ``CongestionControl.BLOCK``) through a
+router-mode session (as an rmw_zenoh node publishes through ``rmw_zenohd``) to the zenoh
+backend's own client session and receive path (``PoseStream``): publisher -> router ->
+backend, two hops on loopback. Sequence numbers make every loss visible. The added latency of a sample is its
 receive time minus its capture stamp (same host clock).
 
     python benchmarks/zenoh_link.py            # 60 s at 1 kHz (the issue's figure)
@@ -60,6 +61,10 @@ def main() -> None:
     from isoplan.backends.zenoh.link import LinkSettings, open_session
     from isoplan.backends.zenoh.streams import PoseStream
 
+    # as the backend does in open(): build rosbags' typestore and decoder before the stream
+    rosio.deserialize(
+        rosio.serialize(rosio.pose_stamped(1, 0.0, 0.0, 0.0, "m")), rosio.POSE_STAMPED
+    )
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
@@ -69,7 +74,8 @@ def main() -> None:
     stream = PoseStream(
         topic, keys.subscribe_key(topic, rosio.POSE_STAMPED), rosio.POSE_STAMPED, True
     )
-    sub = router.declare_subscriber(stream.key, stream)
+    client = open_session(LinkSettings(connect=(endpoint,), mode="client"))
+    sub = client.declare_subscriber(stream.key, stream)
     proc = subprocess.run(
         [sys.executable, "-c", PUBLISHER, endpoint, str(args.rate), str(args.seconds)],
         capture_output=True,
@@ -79,11 +85,13 @@ def main() -> None:
     sent = int(proc.stdout.strip().splitlines()[-1])
     time.sleep(0.2)
     sub.undeclare()
+    client.close()
     router.close()
     stamps, rows = stream.since(0)
     latency_ms = (rows[:, 0] - stamps) / 1e6
     span = (stamps[-1] - stamps[0]) / 1e9 if stamps.size > 1 else 0.0
-    print(f"ground truth at {args.rate:g} Hz for {args.seconds:g} s (rmw_zenoh keys, BLOCK)")
+    print(f"ground truth at {args.rate:g} Hz for {args.seconds:g} s "
+          "(rmw_zenoh keys, BLOCK, publisher -> router -> backend client)")  # fmt: skip
     print(f"sent {sent}, received {stamps.size}, lost (sequence gaps) {stream.lost}, "
           f"lost (count) {sent - stamps.size}, decode errors {int(stream.error is not None)}")  # fmt: skip
     print(f"achieved rate {(stamps.size - 1) / span:.1f} Hz" if span else "achieved rate n/a")
