@@ -152,7 +152,7 @@ def test_emulator_reaches_a_stop_goal() -> None:
     robot.set_goal(trial.command_poses[0], True)
     for _ in range(500):
         state = robot.step(0.01)
-    assert state.true_pose[0] == pytest_approx(2.0)
+    assert state.true_pose[0] == _approx(2.0)
     assert state.linear_velocity == 0.0
 
 
@@ -171,7 +171,7 @@ def test_emulator_stops_before_an_obstacle() -> None:
     )
 
 
-def pytest_approx(v: float):  # noqa: ANN201 - tiny alias to keep imports light
+def _approx(v: float):  # noqa: ANN201 - tiny alias to keep imports light
     import pytest
 
     return pytest.approx(v, abs=0.006)

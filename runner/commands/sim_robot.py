@@ -65,9 +65,9 @@ def _profile(path: str | None, plan: Any, convention: str | None, namespace: str
 @click.option("--profile", "profile_path", metavar="FILE", help="Lab profile YAML (topics, frames).")  # fmt: skip
 @click.option("--plan", "plan_path", metavar="PLAN", help="Plan whose robot and zenoh section to simulate.")  # fmt: skip
 @click.option("--speed", type=click.FloatRange(min=0.01), default=1.0, show_default=True, help="Simulated seconds per wall-clock second.")  # fmt: skip
-@click.option("--rate", type=click.FloatRange(min=1.0), help="Motion-capture rate, Hz [plan measurement rate, else 100].")  # fmt: skip
-@click.option("--noise-mm", type=click.FloatRange(min=0.0), help="Position noise (1 sigma), mm [plan accuracy, else 0.5].")  # fmt: skip
-@click.option("--noise-deg", type=click.FloatRange(min=0.0), help="Heading noise (1 sigma), deg [plan accuracy, else 0.05].")  # fmt: skip
+@click.option("--rate", type=click.FloatRange(min=1.0), help="Step rate, Hz [plan measurement rate, else 100]; drake measures at the plan's rate.")  # fmt: skip
+@click.option("--noise-mm", type=click.FloatRange(min=0.0), help="Mocap noise (1 sigma) of --model robots, mm [plan accuracy, else 0.5].")  # fmt: skip
+@click.option("--noise-deg", type=click.FloatRange(min=0.0), help="Mocap heading noise of --model robots, deg [plan accuracy, else 0.05].")  # fmt: skip
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the measurement noise.")  # fmt: skip
 @click.option("--model", metavar="MODULE:CALLABLE", help="Robot model factory(plan, trial, seed) [drake LiveRobot].")  # fmt: skip
 @click.option("--fault", "faults", multiple=True, metavar="JSON", help='Fault to inject, e.g. {"mocap_silence": 2, "on_goal": 1} (repeatable).')  # fmt: skip
