@@ -9,11 +9,8 @@ import math
 
 import numpy as np
 from isoplan.spec.lab_profile import StaticTransform
+from isoplan.spec.metrics.common import recast_deg
 from isoplan.spec.trial import Pose2
-
-
-def _wrap_deg(theta: np.ndarray | float) -> np.ndarray | float:
-    return (np.asarray(theta) + 180.0) % 360.0 - 180.0
 
 
 class Planar:
@@ -48,5 +45,5 @@ class Planar:
         x, y = xyt[:, 0], xyt[:, 1]
         out[:, 0] = self.x + c * x - s * y
         out[:, 1] = self.y + s * x + c * y
-        out[:, 2] = _wrap_deg(xyt[:, 2] + self.theta_deg)
+        out[:, 2] = recast_deg(xyt[:, 2] + self.theta_deg)
         return out
