@@ -274,3 +274,19 @@ def test_operator_refusal_aborts(router: str) -> None:
         pytest.raises(TrialAborted, match="operator declined"),
     ):
         be.execute(pose_trial(), deadline=30)
+
+
+def test_prepare_does_the_set_up_outside_the_deadline(router: str) -> None:
+    """``prepare`` offers the trial, waits for the link and drives the robot back to P0;
+    ``execute`` then only runs the goals."""
+    prof = profile("ros2dds")
+    server = serve(router, prof, _Misplaced)
+    try:
+        with backend(router, prof) as be:
+            be.prepare(pose_trial())
+            assert server.goals_received == 1  # back to P0
+            record = be.execute(pose_trial(), deadline=30)
+    finally:
+        server.stop()
+    assert server.goals_received == 2 and server.trials_received == 1
+    assert_attained(record.attained[0], (2.0, 0.0, 0.0))

@@ -155,6 +155,7 @@ class ZenohBackend(Backend):
         self.map: LatestStream | None = None
         self.sensors: dict[str, LatestStream] = {}
         self.observer: EventStream | None = None
+        self._prepared: _TrialRun | None = None
 
     # --- lifecycle --------------------------------------------------------------------
 
@@ -262,11 +263,30 @@ class ZenohBackend(Backend):
 
     # --- trial ------------------------------------------------------------------------
 
+    def prepare(self, trial: Trial) -> None:
+        """Optional set-up phase of ``trial``, outside the runner's deadline: offer the trial
+        on the operator channel, wait for the link (pausing for the operator if the robot
+        stays silent) and bring the robot to P0 (steps 1-3 of the module docstring).
+
+        A runner may call it after the set-up steps and before ``execute(trial)``; without
+        it, ``execute`` does the same within its deadline.
+        """
+        if self._session is None:
+            self.open()
+        run = _TrialRun(self, trial, math.inf)
+        run.prepare()
+        self._prepared = run
+
     def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
         """Run one trial (ISO 18646-2 clauses 5-10, procedure) and return the observations."""
         if self._session is None:
             self.open()
-        run = _TrialRun(self, trial, time.monotonic() + max(deadline - 0.5, 0.9 * deadline))
+        run, self._prepared = self._prepared, None
+        wall_deadline = time.monotonic() + max(deadline - 0.5, 0.9 * deadline)
+        if run is None or run.trial.trial_id != trial.trial_id:
+            run = _TrialRun(self, trial, wall_deadline)
+            run.prepare()
+        run.wall_deadline = wall_deadline
         return run.execute()
 
 
@@ -465,14 +485,21 @@ class _TrialRun:
 
     # goals ---------------------------------------------------------------------------
 
-    def execute(self) -> TrialRecord:
-        b, trial = self.b, self.trial
-        self.world = b._offer_trial(trial)
+    def prepare(self) -> None:
+        """Steps 1-3: offer the trial, wait for the link, bring the robot to P0."""
+        b = self.b
+        self.world = b._offer_trial(self.trial)
         if self.world is not None:  # a simulated world was (re)built: forget the old one
             for stream in (b.ground_truth, b.odom):
                 if stream is not None:
                     stream.clear(forget_link=True)
         self._await_link()
+        self._ensure_at_start()
+
+    def execute(self) -> TrialRecord:
+        """Steps 4-5 (after ``prepare``): the goals, then the record."""
+        b, trial = self.b, self.trial
+        self._await_link()  # quick when prepared just before; the robot may have moved since
         self._ensure_at_start()
         for stream in (b.ground_truth, b.odom):
             if stream is not None:
