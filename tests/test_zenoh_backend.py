@@ -290,3 +290,15 @@ def test_prepare_does_the_set_up_outside_the_deadline(router: str) -> None:
         server.stop()
     assert server.goals_received == 2 and server.trials_received == 1
     assert_attained(record.attained[0], (2.0, 0.0, 0.0))
+
+
+def test_a_silent_robot_is_reported_to_the_operator_before_the_deadline(router: str) -> None:
+    prof = LabProfile(timeouts=Timeouts(reconnect=30.0))
+    asked: list[str] = []
+    began = time.monotonic()
+    with (
+        backend(router, prof, prompt=lambda s: asked.append(s) or True) as be,
+        pytest.raises(TrialAborted),
+    ):
+        be.execute(pose_trial(), deadline=4.0)
+    assert len(asked) == 1 and time.monotonic() - began < 4.0

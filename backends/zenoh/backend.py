@@ -60,6 +60,8 @@ HEAVY_EVERY = 0.05
 """s (wall clock) between two standstill evaluations of the trial loop."""
 GOAL_MATCH_WAIT = 3.0
 """s to wait for the robot's goal subscriber before a goal is published."""
+PROMPT_MARGIN = 2.0
+"""s before the wall-clock deadline at which a silent robot is reported to the operator."""
 MAP_WAIT = 10.0
 """s (wall clock) to wait after a mapping trial for a map newer than the robot's arrival."""
 ARRIVAL_MARGIN = 0.1
@@ -411,7 +413,9 @@ class _TrialRun:
             needed.append((self.b.odom, timeouts.robot_silence))
         asked = False
         while True:
-            end = time.monotonic() + timeouts.reconnect
+            # ask the operator before the runner's deadline could pass unnoticed
+            began = time.monotonic()
+            end = min(began + timeouts.reconnect, self.wall_deadline - PROMPT_MARGIN)
             next_offer = 0.0
             while time.monotonic() < end:
                 self._check(during_trial=False)
@@ -428,8 +432,8 @@ class _TrialRun:
                     f"after the operator's confirmation ({self.b.link.describe()})"
                 )
             step = (
-                f"robot or motion capture silent ({silent}) for {timeouts.reconnect:.0f} s on "
-                f"{self.b.link.describe()}: check the robot and the link"
+                f"robot or motion capture silent ({silent}) for {time.monotonic() - began:.0f} s "
+                f"on {self.b.link.describe()}: check the robot and the link"
             )
             self._operator(step)
             asked = True
