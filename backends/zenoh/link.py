@@ -143,4 +143,5 @@ def open_session(link: LinkSettings) -> Any:
     try:
         return zenoh.open(link.config())
     except zenoh.ZError as exc:
-        raise BackendUnavailable(f"cannot open Zenoh session {link.describe()}: {exc}") from exc
+        reason = str(exc).split(" at /")[0]  # drop zenoh's Rust source location
+        raise BackendUnavailable(f"cannot open Zenoh session {link.describe()}: {reason}") from exc
