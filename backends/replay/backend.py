@@ -15,13 +15,14 @@ from pathlib import Path
 from typing import ClassVar
 
 from isoplan.backends.base import Backend, BackendOptions, Capability
+from isoplan.backends.lab import resolve_profile
 from isoplan.backends.logs import Recording, read_log
 from isoplan.backends.logs.bag import is_bag
 from isoplan.backends.replay.frames import to_facility
 from isoplan.backends.replay.markers import marker_segments
 from isoplan.backends.replay.record import build_record
 from isoplan.backends.replay.segment import Segment, Segmentation
-from isoplan.backends.replay.source import bag_topics, resolve_profile
+from isoplan.backends.replay.source import bag_topics
 from isoplan.spec.errors import BackendUnavailable, PlanError, TrialAborted
 from isoplan.spec.trial import Trial, TrialRecord
 

@@ -3,28 +3,11 @@
 from __future__ import annotations
 
 from isoplan.backends import rosio
-from isoplan.backends.base import BackendOptions
 from isoplan.backends.logs.bag import BagTopics
-from isoplan.spec.lab_profile import LabProfile, load_lab_profile
+from isoplan.spec.lab_profile import LabProfile
 
 ISOPLAN = {"ground_truth": "/isoplan/ground_truth", "odom": "/isoplan/odom", "map": "/isoplan/map"}
 """Topics of a run bag written by isoplan (docs/architecture.md, "Run bag"); tried first."""
-
-
-def resolve_profile(options: BackendOptions) -> LabProfile:
-    """``settings["profile"]`` (a LabProfile or a YAML path), else the plan's ``zenoh:``
-    section, else the defaults of spec/lab_profile.py."""
-    given = options.settings.get("profile")
-    if isinstance(given, LabProfile):
-        return given
-    if given:
-        return load_lab_profile(str(given))
-    section = getattr(options.plan, "zenoh", None)
-    if isinstance(section, LabProfile):
-        return section
-    if isinstance(section, dict):
-        return LabProfile.model_validate(section)
-    return LabProfile()
 
 
 def _names(profile: LabProfile, topic: str | None) -> tuple[str, ...]:

@@ -31,16 +31,14 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 from isoplan.backends import rosio
 from isoplan.backends.base import Backend, BackendOptions, Capability
-from isoplan.spec.errors import Issue, PlanError, TrialAborted
-from isoplan.spec.lab_profile import LabProfile, load_lab_profile
+from isoplan.backends.lab import resolve_profile
+from isoplan.spec.errors import TrialAborted
 from isoplan.spec.trial import Event, OccupancyGrid, Pose2, Trial, TrialRecord
-from pydantic import ValidationError
 
 from .frames import Planar
 from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
@@ -66,39 +64,6 @@ MAP_WAIT = 10.0
 """s (wall clock) to wait after a mapping trial for a map newer than the robot's arrival."""
 ARRIVAL_MARGIN = 0.1
 """s of trial clock recorded beyond standstill + averaging time, so the average is complete."""
-
-
-PROFILE_OVERRIDES = ("convention", "namespace", "domain_id", "ros_distro", "frame_id", "return")
-"""Lab-profile keys that may also be given as backend settings (``-o convention=rmw_zenoh``)."""
-
-
-def resolve_profile(options: BackendOptions) -> LabProfile:
-    """The lab profile: ``settings['profile']`` (a YAML path or a LabProfile), else the plan's
-    ``zenoh:`` section, else the defaults (spec/lab_profile.py); then the settings named in
-    ``PROFILE_OVERRIDES`` on top. Raises ``PlanError`` for a bad file or value."""
-    given = options.settings.get("profile")
-    section = getattr(options.plan, "zenoh", None) if options.plan is not None else None
-    if isinstance(given, LabProfile):
-        profile = given
-    elif given:
-        profile = load_lab_profile(str(given))
-    elif isinstance(section, LabProfile):
-        profile = section
-    elif isinstance(section, Mapping):
-        profile = LabProfile.model_validate(section)
-    else:
-        profile = LabProfile()
-    update = {k: options.settings[k] for k in PROFILE_OVERRIDES if k in options.settings}
-    if not update:
-        return profile
-    data = profile.model_dump(by_alias=True)
-    data.update(update)
-    try:
-        return LabProfile.model_validate(data)
-    except ValidationError as exc:
-        raise PlanError(
-            [Issue(e["msg"], field=".".join(str(p) for p in e["loc"])) for e in exc.errors()]
-        ) from exc
 
 
 def _warm_up() -> None:
