@@ -44,7 +44,6 @@ from .frames import Planar
 from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
 from .link import LinkSettings, open_session
 from .operator import Operator
-from .sensors import SENSORS
 from .streams import EventStream, LatestStream, PoseStream
 
 POLL = 0.01
@@ -75,7 +74,7 @@ def _warm_up() -> None:
         rosio.pose_stamped(1, 0.0, 0.0, 0.0, "map"),
         rosio.odometry(1, 0.0, 0.0, 0.0),
         rosio.string_msg("{}"),
-        *(sensor.build(1.0, 1) for sensor in SENSORS),
+        *(sensor.message(1.0, 1) for sensor in rosio.CONDITION_TOPICS),
     ):
         rosio.deserialize(rosio.serialize(msg), msg.__msgtype__)
     t = np.linspace(0.0, 1.0, 11)
@@ -142,11 +141,11 @@ class ZenohBackend(Backend):
             self.map = self._subscribe(
                 LatestStream(topics.map, "", rosio.OCCUPANCY_GRID, attached, rosio.decode_grid)
             )
-        for sensor in SENSORS:
+        for sensor in rosio.CONDITION_TOPICS:
             topic = getattr(topics, sensor.profile_key)
             if topic:
                 self.sensors[sensor.condition] = self._subscribe(
-                    LatestStream(topic, "", sensor.msgtype, attached, sensor.read)
+                    LatestStream(topic, "", sensor.msgtype, attached, sensor.value)
                 )
         key = self.keys.isoplan_key(EVENT_CHANNEL)
         self.observer = EventStream(EVENT_CHANNEL, key)

@@ -39,7 +39,6 @@ from isoplan.spec.trial import OccupancyGrid, Pose2, Trial
 from .frames import Planar
 from .keys import EVENT_CHANNEL, FAULT_CHANNEL, TRIAL_CHANNEL, Attacher, KeyScheme
 from .link import LinkSettings, open_session
-from .sensors import SENSORS
 
 
 class RobotModel(Protocol):
@@ -141,7 +140,7 @@ class SimRobotServer:
             self._publisher("odom", topics.odom, rosio.ODOMETRY)
         if topics.map:
             self._publisher("map", topics.map, rosio.OCCUPANCY_GRID)
-        for sensor in SENSORS:
+        for sensor in rosio.CONDITION_TOPICS:
             topic = getattr(topics, sensor.profile_key)
             if topic:
                 self._publisher(sensor.condition, topic, sensor.msgtype)
@@ -335,7 +334,7 @@ class SimRobotServer:
         if grid is not None:
             grid_M = OccupancyGrid(grid.data, grid.resolution, self.X_MF.apply(grid.origin))
             self._put("map", rosio.serialize(rosio.occupancy_grid(grid_M, stamp)), stamp)
-        for sensor in SENSORS:
+        for sensor in rosio.CONDITION_TOPICS:
             value = self.settings.conditions.get(sensor.condition)
             if sensor.condition in self._pubs and value is not None:
-                self._put(sensor.condition, rosio.serialize(sensor.build(value, stamp)), stamp)
+                self._put(sensor.condition, rosio.serialize(sensor.message(value, stamp)), stamp)
