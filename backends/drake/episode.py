@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 from isoplan.backends.drake.mission import behaviour_of, route_of, settle_time
-from isoplan.backends.drake.model import RobotCore
+from isoplan.backends.drake.model import RobotCore, Waypoint
 from isoplan.backends.drake.robot import SimSetup
 from isoplan.backends.drake.world import World
 from isoplan.spec.errors import TrialAborted
@@ -15,8 +15,13 @@ from isoplan.spec.standstill import attained_poses
 from isoplan.spec.trial import Trial, TrialRecord
 
 
-def make_core(setup: SimSetup, trial: Trial) -> RobotCore:
-    """The robot of ``trial`` with its route, behaviour, planner and mapper (shared with live)."""
+def make_core(setup: SimSetup, trial: Trial, *, route: list[Waypoint] | None = None) -> RobotCore:
+    """The robot of ``trial`` with its route, behaviour, planner and mapper (shared with live).
+
+    ``route``: the goals it starts with, by default the trial's command poses (batch); the
+    live robot passes ``[]`` and adds them one by one. Either way the planner sees the whole
+    trial (bounds, the clause-9 passage lane), so both refuse and plan alike.
+    """
     settings = setup.settings
     behaviour = behaviour_of(trial, settings)
     world = World(tuple(trial.objects))
@@ -49,8 +54,11 @@ def make_core(setup: SimSetup, trial: Trial) -> RobotCore:
         mapper=mapper,
     )
     core.settle_time = settle_time(trial, settings)
-    route = route_of(trial)
+    if route is None:
+        route = route_of(trial)
     core.set_route(route, final=route[-1] if route else None)
+    if not route:
+        core.phase = "idle"  # nothing to plan to yet: waits for ``add_goal`` (live)
     return core
 
 

@@ -1,8 +1,17 @@
 """A simulated robot stepped in real time, for a Zenoh-facing robot emulator (``sim-robot``).
 
-``LiveRobot`` runs exactly the batch backend's model and Drake diagram (``episode.make_core``
-+ ``system.build_simulator``); it only swaps the trial's fixed goal list for goals that
-arrive one by one (``set_goal``) and keeps running after the last one (it idles).
+``LiveRobot`` runs exactly the batch backend's model, mission and Drake diagram
+(``episode.make_core`` + ``system.build_simulator``) on the whole trial: the same behaviour
+per clause (obstacle watch and stop, clause 6; OMPL planning and replanning around what the
+LiDAR saw, clause 7; the clause-9 passage lane and the footprint + inflation fit check, with
+its refusal), the same planning bounds and goal waypoints (``mission.goal_waypoint``). It
+only swaps the trial's fixed goal list for goals that arrive one by one (``set_goal``) and
+keeps running after a goal ends (it idles and waits for the next one).
+
+How the latest goal ended is ``LiveState.outcome`` (``TrialRecord.termination`` terms:
+``goal_reached``, ``stopped``, ``aborted_by_robot``; ``""`` while under way) with the robot's
+``reason`` for a refusal, and the ``aborted_by_robot`` event is in ``LiveState.events`` as in
+the batch record's events.
 
 Example::
 
@@ -20,7 +29,8 @@ from typing import Any
 
 import numpy as np
 from isoplan.backends.drake.episode import make_core
-from isoplan.backends.drake.model import Waypoint, wrap
+from isoplan.backends.drake.mission import goal_waypoint
+from isoplan.backends.drake.model import wrap
 from isoplan.backends.drake.robot import RobotSpec, SimSetup, setup_from_plan
 from isoplan.spec.trial import Event, OccupancyGrid, Pose2, Trial
 
@@ -31,8 +41,11 @@ class LiveState:
 
     ``measurements``: motion-capture samples (t, x, y, theta_deg) taken since the previous
     step, with the measurement system's noise; ``odometry``: the robot's estimates since
-    then; ``events``: contacts, goals reached and stops since then; ``contacts``: ids of every
-    solid touched so far.
+    then; ``events``: contacts, goals reached, stops, replans and refusals
+    (``aborted_by_robot``, detail: reason) since then; ``contacts``: ids of every solid
+    touched so far; ``outcome``: how the latest goal ended (``goal_reached``, ``stopped``,
+    ``aborted_by_robot``; ``""`` while under way or before the first goal) and ``reason``,
+    the robot's reason when it refused or gave up (``""`` otherwise).
     """
 
     t: float
@@ -47,6 +60,8 @@ class LiveState:
     measurements: tuple[tuple[float, float, float, float], ...] = ()
     odometry: tuple[tuple[float, float, float, float], ...] = ()
     events: tuple[Event, ...] = field(default_factory=tuple)
+    outcome: str = ""
+    reason: str = ""
 
 
 def _free_trial(robot: RobotSpec, seed: int) -> Trial:
@@ -93,9 +108,12 @@ class LiveRobot:
         self.setup = setup
         seed = int(seed if seed is not None else (trial.seed if trial is not None else 0))
         base = trial if trial is not None else _free_trial(setup.robot, seed)
-        self.trial = replace(base, seed=seed, command_poses=(), stops=(), measured=())
+        # The whole trial (its command poses bound the planner and close the clause-9 lane);
+        # only the route starts empty.
+        self.trial = replace(base, seed=seed)
         self._goals = 0
-        self.core = make_core(setup, self.trial)
+        self._reason = ""
+        self.core = make_core(setup, self.trial, route=[])
         self.core.persistent = True
         from isoplan.backends.drake.system import build_simulator
 
@@ -103,19 +121,17 @@ class LiveRobot:
         self._simulator, _ = build_simulator(self.core, height)
 
     def set_goal(self, pose: Pose2, stop: bool = True) -> int:
-        """Queue a goal (x m, y m, theta deg); ``stop`` = stop and align there. Returns its index."""
+        """Queue a goal (x m, y m, theta deg); ``stop`` = stop and align there. Returns its index.
+
+        As in the batch episode, a planning clause (7, 9) plans to the goal from the robot's
+        next control step on, and refuses it (``outcome`` ``aborted_by_robot``) when the
+        footprint + inflation cannot get there.
+        """
         index = self._goals
         self._goals += 1
-        self.core.add_goal(
-            Waypoint(
-                x=float(pose[0]),
-                y=float(pose[1]),
-                yaw=math.radians(float(pose[2])) if stop else None,
-                stop=bool(stop),
-                goal=index,
-                radius=max(float(self.trial.pass_through_radius), 0.02),
-            )
-        )
+        self.core.termination = ""
+        self._reason = ""
+        self.core.add_goal(goal_waypoint(self.trial, pose, stop=bool(stop), goal=index))
         return index
 
     def step(self, dt: float) -> LiveState:
@@ -129,6 +145,9 @@ class LiveRobot:
         odo, events = tuple(rec.odometry), tuple(rec.events)
         rec.odometry.clear()
         rec.events.clear()
+        for e in events:
+            if e.kind == "aborted_by_robot":
+                self._reason = e.detail
         return LiveState(
             t=core.t,
             true_pose=(core.x, core.y, math.degrees(wrap(core.th))),
@@ -140,6 +159,8 @@ class LiveRobot:
             measurements=meas,
             odometry=odo,
             events=events,
+            outcome=core.termination,
+            reason=self._reason,
         )
 
     def scan(self) -> tuple[np.ndarray, np.ndarray] | None:

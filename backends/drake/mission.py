@@ -12,27 +12,34 @@ import math
 
 from isoplan.backends.drake.model import Behaviour, Waypoint
 from isoplan.spec.simulator import SimulatorSettings
-from isoplan.spec.trial import Trial
+from isoplan.spec.trial import Pose2, Trial
 
 
 def route_of(trial: Trial) -> list[Waypoint]:
     """Waypoints for the command poses: stop + align where ``stops[i]`` (and at the end)."""
     n = len(trial.command_poses)
-    route = []
-    for i, (x, y, th) in enumerate(trial.command_poses):
-        stop = bool(trial.stops[i]) if i < len(trial.stops) else False
-        stop = stop or i == n - 1
-        route.append(
-            Waypoint(
-                x=float(x),
-                y=float(y),
-                yaw=math.radians(th) if stop else None,
-                stop=stop,
-                goal=i,
-                radius=max(float(trial.pass_through_radius), 0.02),
-            )
+    return [
+        goal_waypoint(
+            trial,
+            pose,
+            stop=(bool(trial.stops[i]) if i < len(trial.stops) else False) or i == n - 1,
+            goal=i,
         )
-    return route
+        for i, pose in enumerate(trial.command_poses)
+    ]
+
+
+def goal_waypoint(trial: Trial, pose: Pose2, *, stop: bool, goal: int) -> Waypoint:
+    """One command pose (x m, y m, theta deg) as a route goal: a stop goal aligns to theta
+    (clause 5), a pass-through goal is passed within the trial's radius (clause 8)."""
+    return Waypoint(
+        x=float(pose[0]),
+        y=float(pose[1]),
+        yaw=math.radians(float(pose[2])) if stop else None,
+        stop=bool(stop),
+        goal=int(goal),
+        radius=max(float(trial.pass_through_radius), 0.02),
+    )
 
 
 def behaviour_of(trial: Trial, settings: SimulatorSettings) -> Behaviour:
