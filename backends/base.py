@@ -1,14 +1,16 @@
 """The backend contract (docs/design.md, "Backend protocol").
 
 A backend observes; it never computes ISO results. The runner owns sequencing, retries,
-timeouts and storage. Lifecycle: ``open()`` once, ``execute()`` per trial, ``close()``
-once (idempotent); ``with backend:`` calls open/close.
+timeouts and storage. Lifecycle: ``open()`` once; per trial attempt ``prepare(trial)`` (no
+deadline) then ``execute(trial, deadline=...)``; ``close()`` once (idempotent);
+``with backend:`` calls open/close. A backend that needs a person mid-trial asks through
+``options.operator`` (never ``input()`` of its own when the runner gave one).
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Any, ClassVar
@@ -44,6 +46,18 @@ class BackendOptions:
     plan: Any
     settings: Mapping[str, Any] = field(default_factory=dict)
     run_dir: str | None = None
+    operator: Callable[[str], bool] | None = None
+    """The runner's operator channel (ISO 18646-2 clause 4, preparations), or None.
+
+    ``operator(text)`` asks the person in the loop to do ``text`` (e.g. "place the robot at
+    P0") and returns True once it is confirmed, False when declined (the backend then
+    raises ``TrialAborted``). The runner pauses its progress display and the attempt's
+    wall-clock deadline while asking, confirms at once under ``--yes`` (recorded ``yes``) or
+    for a backend without an operator (``auto``), and stores every confirmation with its
+    time beside the set-up steps. Call it only inside ``prepare`` or ``execute``; it is None
+    when the backend is built outside a run, and never given to ``--jobs N`` workers of an
+    operator backend (those are refused).
+    """
 
 
 class Backend(ABC):
@@ -63,13 +77,24 @@ class Backend(ABC):
     def open(self) -> None:  # noqa: B027 - optional hook
         """Connect or launch. Raises ``BackendUnavailable``."""
 
+    def prepare(self, trial: Trial) -> None:  # noqa: B027 - optional hook
+        """Bring the world to the start of ``trial`` (e.g. drive back to P0, wait for the link).
+
+        Called by the runner before every attempt, after the set-up steps are confirmed and
+        before ``execute``; its time does not count against the attempt's deadline
+        (``time_limit`` + grace), so it may wait for the operator. Raises ``TrialAborted``
+        (an infrastructure error, retried) like ``execute``; default: nothing.
+        """
+
     @abstractmethod
     def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
         """Run one trial and return what was observed.
 
         Blocking; must return or raise within ``deadline`` seconds (wall clock). Must not
         write to the store or mutate ``trial``. Raises ``TrialAborted`` (infrastructure),
-        ``RobotFailure`` (the robot failed) or ``BackendProtocolError``.
+        ``RobotFailure`` (the robot failed) or ``BackendProtocolError``; any of them may
+        carry what was observed so far as ``exc.record`` (a ``TrialRecord``), which the
+        runner keeps with the attempt (never in the results unless it is a robot failure).
         """
 
     def close(self) -> None:  # noqa: B027 - optional hook

@@ -1,9 +1,11 @@
 """The execution loop: set-up, execute, classify, retry, store (docs/design.md, Outcomes).
 
-For each trial: the set-up steps are confirmed (``prompts``), the backend executes it under
-a wall-clock deadline, and the attempt is classified as ``completed``, ``failed_by_robot``
-or ``infrastructure_error``; infrastructure errors are retried (plan ``retries``, default
-2). The recorded conditions are then checked against clause 4 (``invalid_conditions``) and
+For each trial attempt: the set-up steps are confirmed (``prompts``), the backend prepares
+it (``Backend.prepare``, no deadline), executes it under a wall-clock deadline, and the
+attempt is classified as ``completed``, ``failed_by_robot`` or ``infrastructure_error``;
+infrastructure errors are retried (plan ``retries``, default 2). The backend may ask the
+operator mid-trial through ``BackendOptions.operator``; the deadline stops meanwhile. A
+partial record an aborted attempt leaves (``exc.record``) is kept with that attempt. The recorded conditions are then checked against clause 4 (``invalid_conditions``) and
 the trial is stored in its own transaction. Ctrl-C once finishes the current trial and
 stops; a second Ctrl-C or SIGTERM abandons it (it stays pending, rerun on resume).
 """
@@ -16,13 +18,21 @@ import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, NamedTuple
 
 import numpy as np
 from isoplan.backends.base import Backend, BackendOptions
 from isoplan.runner.outcomes import ELIGIBLE, Attempt, Confirmation, Outcome, TrialResult
-from isoplan.runner.prompts import Confirmer, SkipTrial, StopRun, auto_confirmer
+from isoplan.runner.prompts import (
+    Asker,
+    Confirmer,
+    OperatorLine,
+    SkipTrial,
+    StopRun,
+    auto_asker,
+    auto_confirmer,
+)
 from isoplan.runner.store import Store, now
 from isoplan.spec.errors import (
     BackendError,
@@ -53,8 +63,10 @@ class BackendFactory:
 
         return load_backend(self.target)
 
-    def __call__(self) -> Backend:
-        return self.backend_class()(self.options)
+    def __call__(self, operator: OperatorLine | None = None) -> Backend:
+        """A new backend; ``operator`` becomes its ``BackendOptions.operator`` (in-process only)."""
+        options = self.options if operator is None else replace(self.options, operator=operator)
+        return self.backend_class()(options)
 
 
 @dataclass(frozen=True)
@@ -94,23 +106,59 @@ class DeadlineExceeded(BaseException):
     """
 
 
+@dataclass
+class DeadlineClock:
+    """The running deadline of one attempt: ``paused`` s spent asking the operator so far."""
+
+    paused: float = 0.0
+    armed: bool = False
+
+
+_ACTIVE: DeadlineClock | None = None
+"""The deadline running in this process (SIGALRM is per process, so there is one at most)."""
+
+
 @contextmanager
-def deadline_guard(seconds: float) -> Iterator[None]:
-    """Interrupt the block after ``seconds`` (SIGALRM; main thread only, else a no-op)."""
+def deadline_guard(seconds: float) -> Iterator[DeadlineClock]:
+    """Interrupt the block after ``seconds`` (SIGALRM; main thread only, else a no-op).
+
+    The time inside ``deadline_paused()`` blocks does not count (``DeadlineClock.paused``).
+    """
+    global _ACTIVE
+    clock = DeadlineClock()
     if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGALRM"):
-        yield
+        yield clock
         return
 
     def expire(signum: int, frame: object) -> None:
         raise DeadlineExceeded()
 
     previous = signal.signal(signal.SIGALRM, expire)
+    outer, _ACTIVE, clock.armed = _ACTIVE, clock, True
     signal.setitimer(signal.ITIMER_REAL, max(seconds, 1e-3))
     try:
-        yield
+        yield clock
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, previous)
+        _ACTIVE, clock.armed = outer, False
+
+
+@contextmanager
+def deadline_paused() -> Iterator[None]:
+    """Stop the running attempt's deadline while a person is asked (no-op without one)."""
+    clock = _ACTIVE
+    if clock is None or not clock.armed:
+        yield
+        return
+    remaining, _ = signal.setitimer(signal.ITIMER_REAL, 0)
+    began = time.monotonic()
+    try:
+        yield
+    finally:
+        clock.paused += time.monotonic() - began
+        if clock.armed:
+            signal.setitimer(signal.ITIMER_REAL, max(remaining, 1e-3))
 
 
 # -- interruption ---------------------------------------------------------------------------
@@ -226,32 +274,64 @@ def classify(trial: Trial, record: TrialRecord) -> tuple[Outcome, str]:
     return Outcome.COMPLETED, ""
 
 
-def _attempt(backend: Backend, trial: Trial, deadline: float) -> tuple[Outcome, str, TrialRecord | None, bool]:  # fmt: skip
-    """One attempt: (outcome, reason, record, backend needs a restart)."""
+@dataclass(frozen=True)
+class RecordedAttempt(Attempt):
+    """An attempt that ended without a result but left what it observed (``partial``).
+
+    E.g. ``TrialAborted.record`` after a measurement gap mid-trial, or a record rejected as
+    malformed; the store keeps it per attempt (``attempt_records``), never in the results.
+    """
+
+    partial: TrialRecord | None = None
+
+
+class AttemptEnd(NamedTuple):
+    """How one attempt ended: its outcome, the record (eligible outcomes only), the partial
+    record of a failed attempt, and whether the backend needs a restart."""
+
+    outcome: Outcome
+    reason: str
+    record: TrialRecord | None = None
+    partial: TrialRecord | None = None
+    broken: bool = False
+
+
+def _carried(exc: BaseException) -> TrialRecord | None:
+    record = getattr(exc, "record", None)
+    return record if isinstance(record, TrialRecord) else None
+
+
+def _attempt(backend: Backend, trial: Trial, deadline: float) -> AttemptEnd:
+    """One attempt: ``prepare`` (no deadline), then ``execute`` within ``deadline`` s."""
+    infra = Outcome.INFRASTRUCTURE_ERROR
+    clock = DeadlineClock()
     t0 = time.monotonic()
     try:
-        with deadline_guard(deadline):
+        backend.prepare(trial)
+        t0 = time.monotonic()
+        with deadline_guard(deadline) as clock:
             record = backend.execute(trial, deadline=deadline)
     except DeadlineExceeded:
-        return Outcome.INFRASTRUCTURE_ERROR, f"no answer within the {deadline:.1f} s wall-clock deadline", None, True  # fmt: skip
+        return AttemptEnd(infra, f"no answer within the {deadline:.1f} s wall-clock deadline", broken=True)  # fmt: skip
     except RobotFailure as exc:
-        rec = getattr(exc, "record", None)
-        return Outcome.FAILED_BY_ROBOT, str(exc), rec if isinstance(rec, TrialRecord) else failure_record(trial, str(exc)), False  # fmt: skip
+        return AttemptEnd(Outcome.FAILED_BY_ROBOT, str(exc), _carried(exc) or failure_record(trial, str(exc)))  # fmt: skip
     except TrialAborted as exc:
-        return Outcome.INFRASTRUCTURE_ERROR, str(exc) or "trial aborted", None, False
+        return AttemptEnd(infra, str(exc) or "trial aborted", partial=_carried(exc))
     except BackendProtocolError as exc:
-        return Outcome.INFRASTRUCTURE_ERROR, f"protocol error: {exc}", None, False
+        return AttemptEnd(infra, f"protocol error: {exc}", partial=_carried(exc))
     except BackendError as exc:
-        return Outcome.INFRASTRUCTURE_ERROR, f"{type(exc).__name__}: {exc}", None, True
+        return AttemptEnd(infra, f"{type(exc).__name__}: {exc}", partial=_carried(exc), broken=True)  # fmt: skip
     except Exception as exc:  # a backend bug must not end a campaign: recorded, retried
-        return Outcome.INFRASTRUCTURE_ERROR, f"backend raised {type(exc).__name__}: {exc}", None, True  # fmt: skip
-    elapsed = time.monotonic() - t0
-    if elapsed > deadline:
-        return Outcome.INFRASTRUCTURE_ERROR, f"backend returned after {elapsed:.1f} s, past its {deadline:.1f} s deadline", None, False  # fmt: skip
+        return AttemptEnd(infra, f"backend raised {type(exc).__name__}: {exc}", partial=_carried(exc), broken=True)  # fmt: skip
+    elapsed = time.monotonic() - t0 - clock.paused
     if not isinstance(record, TrialRecord):
-        return Outcome.INFRASTRUCTURE_ERROR, f"backend returned {type(record).__name__}, not a TrialRecord", None, False  # fmt: skip
+        return AttemptEnd(infra, f"backend returned {type(record).__name__}, not a TrialRecord")
+    if elapsed > deadline:
+        return AttemptEnd(infra, f"backend returned after {elapsed:.1f} s, past its {deadline:.1f} s deadline", partial=record)  # fmt: skip
     outcome, reason = classify(trial, record)
-    return outcome, reason, (record if outcome is not Outcome.INFRASTRUCTURE_ERROR else None), False
+    if outcome is infra:
+        return AttemptEnd(outcome, reason, partial=record)
+    return AttemptEnd(outcome, reason, record)
 
 
 def execute_trial(
@@ -260,11 +340,14 @@ def execute_trial(
     settings: RunSettings,
     confirm: Confirmer,
     restart: Callable[[], Backend] | None = None,
+    line: OperatorLine | None = None,
 ) -> tuple[TrialResult, Backend]:
     """Run one trial with its set-up steps and retries; return its result and the backend.
 
     ``restart`` replaces a backend that overran its deadline or failed unexpectedly
     (closed first); the new instance is returned. A skip by the operator yields ``skipped``.
+    ``line`` is the backend's ``BackendOptions.operator``: what it asks during an attempt is
+    recorded with that attempt's confirmations.
     """
     started = now()
     attempts: list[Attempt] = []
@@ -280,9 +363,15 @@ def execute_trial(
             outcome, reason = Outcome.SKIPPED, str(exc)
             attempts.append(Attempt(number, outcome, reason, a_start, now()))
             break
-        outcome, reason, record, broken = _attempt(backend, trial, deadline)
-        attempts.append(Attempt(number, outcome, reason, a_start, now()))
-        if broken and restart is not None:
+        if line is None:
+            end = _attempt(backend, trial, deadline)
+        else:
+            with line.attempt(trial, number) as asked:
+                end = _attempt(backend, trial, deadline)
+            confirmations += asked
+        outcome, reason, record = end.outcome, end.reason, end.record
+        attempts.append(RecordedAttempt(number, outcome, reason, a_start, now(), end.partial))
+        if end.broken and restart is not None:
             backend.close()
             backend = restart()
         if outcome is not Outcome.INFRASTRUCTURE_ERROR:
@@ -333,6 +422,7 @@ def run_schedule(
     settings: RunSettings,
     *,
     confirm: Confirmer | None = None,
+    ask: Asker | None = None,
     check: ConditionsCheck | None = None,
     evaluator: Callable[[Sequence[tuple[Trial, TrialRecord]]], list[Any]] | None = None,
     observer: Observer | None = None,
@@ -344,11 +434,13 @@ def run_schedule(
     The schedule is read from the store (``create_run`` put it there), so a fresh run and a
     resumed one take the same path; committed trials are skipped. Returns the summary;
     the run's status is ``completed``, ``interrupted`` (signal or operator) or ``stopped``
-    (fail-fast).
+    (fail-fast). ``confirm`` confirms the set-up steps and ``ask`` answers the backend's own
+    requests (``BackendOptions.operator``); both confirm automatically (``auto``) by default.
     """
     observer = observer or Observer()
     controller = controller or StopController()
     confirm = confirm or auto_confirmer("auto")
+    ask = ask or auto_asker("auto")
     rows = store.trials(run_id)
     pending = [r.trial() for r in rows if r.outcome in (None, Outcome.SKIPPED.value)]
     observer.start(len(rows), store.counts(run_id))
@@ -357,7 +449,7 @@ def run_schedule(
         results = (
             _parallel(pending, factory, settings, controller, observer)
             if settings.jobs > 1
-            else _serial(pending, factory, settings, confirm, controller, observer)
+            else _serial(pending, factory, settings, confirm, ask, controller, observer)
         )
         for result in results:
             result = apply_conditions(result, check)
@@ -408,6 +500,7 @@ def _serial(
     factory: BackendFactory,
     settings: RunSettings,
     confirm: Confirmer,
+    ask: Asker,
     controller: StopController,
     observer: Observer,
 ) -> Iterator[TrialResult]:
@@ -416,7 +509,13 @@ def _serial(
         with controller.interruptible(immediate=True):
             return confirm(trial, attempt)
 
-    backend = factory()
+    def request(text: str) -> str | None:
+        # a backend waits for a person: its deadline stops, the first Ctrl-C abandons
+        with deadline_paused(), controller.interruptible(immediate=True):
+            return ask(text)
+
+    line = OperatorLine(request)
+    backend = factory(line)
     try:
         _open(backend)
         for trial in pending:
@@ -425,7 +524,12 @@ def _serial(
             observer.trial_started(trial)
             with controller.interruptible():
                 result, backend = execute_trial(
-                    backend, trial, settings, prompt, restart=lambda: _open(factory())
+                    backend,
+                    trial,
+                    settings,
+                    prompt,
+                    restart=lambda: _open(factory(line)),
+                    line=line,
                 )
             yield result
     finally:

@@ -1,8 +1,9 @@
 """``--jobs N``: worker processes, each with its own backend instance, for parallel backends.
 
 Each worker opens one backend and runs the trials the parent sends it, one at a time, with
-the same ``execute_trial`` (set-up auto-confirmed, retries, deadline) as a serial run; the
-parent alone writes the store. Results depend only on each trial (its seed), so a run
+the same ``execute_trial`` (set-up and the backend's own requests auto-confirmed, retries,
+deadline) as a serial run; the parent alone writes the store. Only backends without an
+operator may run here: nobody could answer a prompt in a worker. Results depend only on each trial (its seed), so a run
 with ``--jobs 2`` stores the same records and metrics as with ``--jobs 1``. A worker that
 dies or overruns its deadline is replaced and its trial counts an infrastructure attempt.
 """
@@ -15,7 +16,7 @@ import threading
 import time
 from collections import deque
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
@@ -29,9 +30,9 @@ from isoplan.runner.execute import (
     execute_trial,
 )
 from isoplan.runner.outcomes import Attempt, Outcome, TrialResult
-from isoplan.runner.prompts import auto_confirmer
+from isoplan.runner.prompts import OperatorLine, auto_asker, auto_confirmer
 from isoplan.runner.store import now
-from isoplan.spec.errors import BackendUnavailable
+from isoplan.spec.errors import BackendUnavailable, UsageError
 from isoplan.spec.trial import Trial
 
 HARD_KILL_SLACK = 30.0
@@ -42,8 +43,9 @@ def _worker_main(conn: Connection, factory: BackendFactory, settings: RunSetting
     """Worker process: open the backend, then execute trials until told to stop."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides what Ctrl-C means
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    line = OperatorLine(auto_asker("auto"))
     try:
-        backend = _open(factory())
+        backend = _open(factory(line))
     except Exception as exc:
         conn.send(("fatal", f"{type(exc).__name__}: {exc}" if not str(exc) else str(exc)))
         return
@@ -56,7 +58,7 @@ def _worker_main(conn: Connection, factory: BackendFactory, settings: RunSetting
                 break
             trial = Trial.from_json(message)
             result, backend = execute_trial(
-                backend, trial, settings, confirm, restart=lambda: _open(factory())
+                backend, trial, settings, confirm, restart=lambda: _open(factory(line)), line=line
             )
             conn.send(("result", result))
     except (EOFError, BrokenPipeError, KeyboardInterrupt):
@@ -78,6 +80,11 @@ class WorkerPool:
     """N spawned worker processes (context manager; exiting terminates any still running)."""
 
     def __init__(self, factory: BackendFactory, settings: RunSettings) -> None:
+        if factory.backend_class().operator:
+            raise UsageError(
+                f"backend '{factory.backend_class().name}' needs an operator; it cannot run in "
+                f"--jobs {settings.jobs} worker processes"
+            )
         self.factory = factory
         self.settings = settings
         self._ctx = mp.get_context("spawn")
@@ -177,8 +184,7 @@ class WorkerPool:
                     result: TrialResult = payload
                     result.attempts = lost.pop(result.trial.trial_id, []) + result.attempts
                     result.attempts = [
-                        Attempt(i + 1, a.outcome, a.reason, a.started, a.ended)
-                        for i, a in enumerate(result.attempts)
+                        replace(a, attempt=i + 1) for i, a in enumerate(result.attempts)
                     ]
                     yield result
                 else:

@@ -4,7 +4,8 @@ Durability contract: WAL journal, ``synchronous=FULL``; every trial is stored in
 transaction when it ends (``store_trial``), so a crash or SIGKILL loses at most the trial in
 progress and never leaves one half-stored. A trial row exists from ``create_run`` on with
 ``outcome`` NULL (pending); ``store_trial`` fills it once, so resuming can never duplicate
-a trial. Readers (report, diff, replay) use the read methods and ``Store(path,
+a trial. What an attempt observed before it failed (``TrialAborted.record``) is kept in
+``attempt_records``, apart from the records the results are computed from. Readers (report, diff, replay) use the read methods and ``Store(path,
 readonly=True)``; the schema is documented for the sqlite3 CLI in docs/store.md.
 """
 
@@ -31,7 +32,7 @@ from isoplan.spec.trial import Event, OccupancyGrid, Trial, TrialRecord
 
 from isoplan import __version__
 
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 DEFAULT_STORE = "isoplan.db"
 
 _SCHEMA = """
@@ -67,9 +68,15 @@ CREATE TABLE records (
     termination TEXT NOT NULL, duration_s REAL NOT NULL, samples INTEGER NOT NULL,
     meta TEXT NOT NULL, arrays BLOB NOT NULL,
     PRIMARY KEY (run_id, trial_id));
+CREATE TABLE attempt_records (
+    run_id TEXT NOT NULL, trial_id TEXT NOT NULL, attempt INTEGER NOT NULL,
+    termination TEXT NOT NULL, duration_s REAL NOT NULL, samples INTEGER NOT NULL,
+    meta TEXT NOT NULL, arrays BLOB NOT NULL,
+    PRIMARY KEY (run_id, trial_id, attempt));
 CREATE TABLE confirmations (
     run_id TEXT NOT NULL, trial_id TEXT NOT NULL, attempt INTEGER NOT NULL,
     step_index INTEGER NOT NULL, step TEXT NOT NULL, confirmed_at TEXT NOT NULL, by TEXT NOT NULL,
+    source TEXT NOT NULL DEFAULT 'setup',
     PRIMARY KEY (run_id, trial_id, attempt, step_index));
 CREATE TABLE findings (
     run_id TEXT NOT NULL, trial_id TEXT, rule TEXT, clause TEXT, level TEXT NOT NULL,
@@ -101,7 +108,24 @@ def _migrate_1(db: sqlite3.Connection) -> None:
         db.execute("ALTER TABLE metrics ADD COLUMN position INTEGER NOT NULL DEFAULT 0")
 
 
-_MIGRATIONS: dict[int, Callable[[sqlite3.Connection], None]] = {1: _migrate_1}
+_ATTEMPT_RECORDS = """
+CREATE TABLE IF NOT EXISTS attempt_records (
+    run_id TEXT NOT NULL, trial_id TEXT NOT NULL, attempt INTEGER NOT NULL,
+    termination TEXT NOT NULL, duration_s REAL NOT NULL, samples INTEGER NOT NULL,
+    meta TEXT NOT NULL, arrays BLOB NOT NULL,
+    PRIMARY KEY (run_id, trial_id, attempt))
+"""
+
+
+def _migrate_2(db: sqlite3.Connection) -> None:
+    """v2 -> v3: ``attempt_records`` (partial records of failed attempts) and
+    ``confirmations.source`` (``setup`` step or ``backend`` request; v2 held set-up steps only)."""
+    db.execute(_ATTEMPT_RECORDS)
+    if "source" not in {r[1] for r in db.execute("PRAGMA table_info(confirmations)")}:
+        db.execute("ALTER TABLE confirmations ADD COLUMN source TEXT NOT NULL DEFAULT 'setup'")
+
+
+_MIGRATIONS: dict[int, Callable[[sqlite3.Connection], None]] = {1: _migrate_1, 2: _migrate_2}
 """Forward migrations: ``_MIGRATIONS[v]`` turns schema v into v + 1 (in one transaction)."""
 
 
@@ -355,10 +379,29 @@ class Store:
     def store_trial(self, run_id: str, result: TrialResult) -> None:
         """Store one finished trial (outcome, attempts, record, confirmations) atomically.
 
+        An attempt carrying a ``partial`` record (``execute.RecordedAttempt``) has it stored
+        in ``attempt_records``; one that cannot be encoded is named in the attempt's reason.
+
         Raises:
             StoreError: the trial is not pending in this run (it was stored already).
         """
         t = result.trial
+        reasons = {a.attempt: a.reason for a in result.attempts}
+        partials = []
+        for a in result.attempts:
+            partial = getattr(a, "partial", None)
+            if partial is None:
+                continue
+            try:
+                meta, blob = encode_record(partial)
+            except (TypeError, ValueError) as exc:
+                reasons[a.attempt] = f"{a.reason}; partial record not storable: {exc}"
+                continue
+            partials.append(
+                (run_id, t.trial_id, a.attempt, str(partial.termination), _float(partial.duration) or 0.0,
+                 int(len(np.asarray(partial.ground_truth))), meta, blob)
+            )  # fmt: skip
+        n_steps = len(t.setup_steps)
         with self._tx():
             cur = self._db.execute(
                 "UPDATE trials SET outcome = ?, reason = ?, attempts = ?, started = ?, ended = ?,"
@@ -372,7 +415,7 @@ class Store:
             )  # fmt: skip
             if cur.rowcount != 1:
                 raise StoreError(f"trial {t.trial_id} is not pending in run {run_id}")
-            for table in ("attempts", "records", "confirmations"):
+            for table in ("attempts", "attempt_records", "records", "confirmations"):
                 self._db.execute(
                     f"DELETE FROM {table} WHERE run_id = ? AND trial_id = ?", (run_id, t.trial_id)
                 )
@@ -382,17 +425,20 @@ class Store:
             self._db.executemany(
                 "INSERT INTO attempts VALUES (?,?,?,?,?,?,?)",
                 [
-                    (run_id, t.trial_id, a.attempt, a.outcome.value, a.reason, a.started, a.ended)
+                    (run_id, t.trial_id, a.attempt, a.outcome.value, reasons[a.attempt], a.started,
+                     a.ended)
                     for a in result.attempts
                 ],
-            )
+            )  # fmt: skip
+            self._db.executemany("INSERT INTO attempt_records VALUES (?,?,?,?,?,?,?,?)", partials)
             self._db.executemany(
-                "INSERT INTO confirmations VALUES (?,?,?,?,?,?,?)",
+                "INSERT INTO confirmations VALUES (?,?,?,?,?,?,?,?)",
                 [
-                    (run_id, t.trial_id, c.attempt, c.step_index, c.step, c.confirmed_at, c.by)
+                    (run_id, t.trial_id, c.attempt, c.step_index, c.step, c.confirmed_at, c.by,
+                     "setup" if c.step_index < n_steps else "backend")
                     for c in result.confirmations
                 ],
-            )
+            )  # fmt: skip
             self._insert_findings(run_id, t.trial_id, result.findings)
             if result.record is not None:
                 meta, blob = encode_record(result.record)
@@ -504,6 +550,23 @@ class Store:
             trial_id, row["termination"], row["duration_s"], row["meta"], row["arrays"]
         )
 
+    def attempt_record(self, run_id: str, trial_id: str, attempt: int) -> TrialRecord | None:
+        """What one failed attempt observed before it ended (``attempt_records``), or None.
+
+        Never part of the results: only ``record`` (the trial's final record) is.
+        """
+        rid = self.resolve(run_id)
+        row = self._db.execute(
+            "SELECT termination, duration_s, meta, arrays FROM attempt_records"
+            " WHERE run_id = ? AND trial_id = ? AND attempt = ?",
+            (rid, trial_id, attempt),
+        ).fetchone()
+        if row is None:
+            return None
+        return decode_record(
+            trial_id, row["termination"], row["duration_s"], row["meta"], row["arrays"]
+        )
+
     def eligible(self, run_id: str) -> list[tuple[Trial, TrialRecord]]:
         """(trial, record) pairs of the trials that enter the results, in schedule order."""
         pairs = []
@@ -536,21 +599,26 @@ class Store:
         """Every recorded operator confirmation of the run, in time order."""
         rid = self.resolve(run_id)
         rows = self._db.execute(
-            "SELECT trial_id, attempt, step_index, step, confirmed_at, by FROM confirmations"
+            "SELECT trial_id, attempt, step_index, step, confirmed_at, by, source FROM confirmations"
             " WHERE run_id = ? ORDER BY confirmed_at, trial_id, attempt, step_index",
             (rid,),
         )
         return [dict(r) for r in rows]
 
     def attempts(self, run_id: str, trial_id: str | None = None) -> list[dict[str, Any]]:
-        """Every attempt of the run's trials (or of one trial)."""
+        """Every attempt of the run's trials (or of one trial); ``partial_samples`` is the
+        ground-truth row count of its partial record (``attempt_record``), None without one."""
         rid = self.resolve(run_id)
-        sql = "SELECT trial_id, attempt, outcome, reason, started, ended FROM attempts WHERE run_id = ?"
+        sql = (
+            "SELECT a.trial_id, a.attempt, a.outcome, a.reason, a.started, a.ended,"
+            " p.samples AS partial_samples FROM attempts a LEFT JOIN attempt_records p"
+            " USING (run_id, trial_id, attempt) WHERE a.run_id = ?"
+        )
         args: tuple[str, ...] = (rid,)
         if trial_id is not None:
-            sql += " AND trial_id = ?"
+            sql += " AND a.trial_id = ?"
             args += (trial_id,)
-        return [dict(r) for r in self._db.execute(sql + " ORDER BY started, attempt", args)]
+        return [dict(r) for r in self._db.execute(sql + " ORDER BY a.started, a.attempt", args)]
 
     def findings(self, run_id: str, *, trial_level: bool | None = None) -> list[dict[str, Any]]:
         """Validator findings: plan-level (``trial_level=False``), per trial (True) or all."""

@@ -23,6 +23,10 @@ request to report it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from isoplan.spec.trial import TrialRecord
 
 
 class IsoplanError(Exception):
@@ -64,7 +68,19 @@ class MetricError(IsoplanError):
 
 
 class BackendError(IsoplanError):
-    """Base of the errors a backend raises."""
+    """Base of the errors a backend raises.
+
+    ``record`` (keyword, optional) is what the backend observed before the error, e.g. the
+    ground truth of a trial aborted mid-way (``TrialAborted``) or of a robot that failed
+    (``RobotFailure``); the runner stores it with the attempt, so nothing recorded is lost.
+    """
+
+    record: TrialRecord | None = None
+
+    def __init__(self, *args: object, record: TrialRecord | None = None) -> None:
+        super().__init__(*args)
+        if record is not None:
+            self.record = record
 
 
 class BackendUnavailable(BackendError):

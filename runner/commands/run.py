@@ -25,7 +25,7 @@ from isoplan.runner.execute import BackendFactory, RunSettings, StopController, 
 from isoplan.runner.outcomes import Outcome, TrialResult
 from isoplan.runner.plan_diff import plan_changes
 from isoplan.runner.progress import make_progress
-from isoplan.runner.prompts import Confirmer, TerminalConfirmer, auto_confirmer
+from isoplan.runner.prompts import Asker, Confirmer, TerminalConfirmer, auto_asker, auto_confirmer
 from isoplan.runner.store import DEFAULT_STORE, RunRow, Store
 from isoplan.spec.errors import IsoplanError, Issue, PlanError, UsageError
 
@@ -95,7 +95,7 @@ def _settings(connect: str | None, log: str | None, profile: str | None, options
 
 def _check_backend(cls: type[Backend], trials: Any, jobs: int, yes: bool) -> None:
     check_capabilities(cls, trials)
-    if jobs > 1 and not cls.parallel:
+    if jobs > 1 and (not cls.parallel or cls.operator):
         raise UsageError(f"backend '{cls.name}' runs one trial at a time; --jobs {jobs} is not allowed")  # fmt: skip
     if cls.operator and not yes and not sys.stdin.isatty():
         raise UsageError(
@@ -139,7 +139,7 @@ def _resume_hint(plan_path: str, run_id: str, store_path: str, backend: str) -> 
 @click.option("--store", "store_path", default=DEFAULT_STORE, show_default=True, help="The result store.")  # fmt: skip
 @click.option("--resume", metavar="RUN_ID", help="Continue a run (id or 'last'): skip stored trials.")  # fmt: skip
 @click.option("--jobs", "-j", type=click.IntRange(1), default=1, show_default=True, help="Worker processes (parallel backends).")  # fmt: skip
-@click.option("--yes", "-y", is_flag=True, help="Confirm every operator set-up step automatically.")  # fmt: skip
+@click.option("--yes", "-y", is_flag=True, help="Confirm every operator set-up step and backend request automatically.")  # fmt: skip
 @click.option("--fail-fast", is_flag=True, help="Stop at the first trial that is not completed.")
 @click.option("--accept-deviations", is_flag=True, help="Run despite clause-4 errors; record them.")  # fmt: skip
 @click.option("--retries", type=click.IntRange(0), default=None, help="Retries per infrastructure error [plan: defaults.retries].")  # fmt: skip
@@ -238,12 +238,13 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
     )
     progress = make_progress(out)
     confirm: Confirmer
-    if not cls.operator:
-        confirm = auto_confirmer("auto")
-    elif yes:
-        confirm = auto_confirmer("yes")
+    ask: Asker
+    if not cls.operator or yes:
+        by = "yes" if cls.operator else "auto"
+        confirm, ask = auto_confirmer(by), auto_asker(by)
     else:
-        confirm = TerminalConfirmer(out, pause=progress.paused)
+        terminal = TerminalConfirmer(out, pause=progress.paused)
+        confirm, ask = terminal, terminal.ask
     bag = None if no_bag else RunBag(segment_path(store_path, run.id), run.started)
     if bag is not None and run.resumes:
         missing = [r for r in store.trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
@@ -274,7 +275,7 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
     controller = StopController(out=progress.note)
     try:
         with controller:
-            summary = run_schedule(store, run.id, factory, settings, confirm=confirm, check=check,
+            summary = run_schedule(store, run.id, factory, settings, confirm=confirm, ask=ask, check=check,
                                    observer=progress, controller=controller, bag=bag)  # fmt: skip
     except Exception as exc:  # IsoplanError (one line) or a bug (traceback): resumable
         store.finish_run(run.id, "error")
