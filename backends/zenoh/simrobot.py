@@ -289,7 +289,7 @@ class SimRobotServer:
                 wall0, sim0 = time.monotonic(), self.sim_t
 
     def _publish_state(self, state: Any, stamp: int, step: int) -> None:
-        """Publish one step: ground truth, odometry, new contacts.
+        """Publish one step: ground truth, odometry, new contacts and refusals.
 
         A model that measures itself (LiveState ``measurements``: the plan's motion-capture
         rate and noise) is published sample by sample, stamped on the model's clock; any
@@ -324,6 +324,11 @@ class SimRobotServer:
         for contact in sorted(new):
             text = json.dumps({"stamp_ns": stamp, "kind": "contact", "detail": str(contact)})
             self._events.put(rosio.serialize(rosio.string_msg(text)))
+        for e in getattr(state, "events", ()) or ():  # events since the previous step
+            if e.kind == "aborted_by_robot":  # the robot refused (e.g. a passage too narrow)
+                when = self._model_stamp(e.t)
+                text = json.dumps({"stamp_ns": when, "kind": e.kind, "detail": e.detail})
+                self._events.put(rosio.serialize(rosio.string_msg(text)))
 
     def _model_stamp(self, t: float) -> int:
         """Stamp (ns) of the model's time ``t`` (its clock starts when its world is built)."""
