@@ -12,10 +12,17 @@ attempt (after the list runs out, ``ok``):
 - ``hang``: sleeps past the deadline; ``hot``: ok, but records 45 degC (clause 4 should);
 - ``flat``: ok, but records a 20 % battery (clause 4.1 shall: not fully charged);
 - ``crash``: the process exits at once (a worker dying); ``block``: hangs with the
-  deadline signal blocked (a stuck native call: only a worker kill ends it).
+  deadline signal blocked (a stuck native call: only a worker kill ends it);
+- ``ask``: asks the operator mid-trial (``BackendOptions.operator``, as the zenoh backend
+  does) to place an obstacle, ``TrialAborted`` when declined or nobody can be asked;
+- ``partial``: raises ``TrialAborted`` carrying the first half of the record (``exc.record``);
+- ``unprepared``: ``prepare`` raises ``TrialAborted`` (the link did not come up).
 
-``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps that many seconds per trial;
-``settings["state_dir"]`` counts attempts in files, so a replaced worker process goes on.
+The action of an attempt is drawn in ``prepare`` (the runner calls it before ``execute``)
+or, without it, in ``execute``. ``settings["sleep"]`` (or ``ISOPLAN_FAKE_SLEEP``) sleeps
+that many seconds per trial in ``execute``, ``settings["prepare_sleep"]`` in ``prepare``;
+``settings["state_dir"]`` counts attempts in files, so a replaced worker process goes on;
+a list in ``settings["calls"]`` receives ``("prepare" | "execute", trial_id)`` per call.
 """
 
 from __future__ import annotations
@@ -155,7 +162,10 @@ class FakeBackend(Backend):
             json.loads(script) if isinstance(script, str) else dict(script)
         )
         self.sleep = float(settings.get("sleep", os.environ.get("ISOPLAN_FAKE_SLEEP", 0.0)))
+        self.prepare_sleep = float(settings.get("prepare_sleep", 0.0))
         self.calls: defaultdict[str, int] = defaultdict(int)
+        self.prepared: list[str] = []
+        self._drawn: tuple[str, str] | None = None
         self.opened = 0
         self.closed = 0
 
@@ -185,10 +195,38 @@ class FakeBackend(Backend):
                 return actions[attempt] if attempt < len(actions) else "ok"
         return "ok"
 
-    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+    def _log(self, what: str, trial: Trial) -> None:
+        calls = self.options.settings.get("calls")
+        if isinstance(calls, list):  # in-process tests: the order of the runner's calls
+            calls.append((what, trial.trial_id))
+
+    def prepare(self, trial: Trial) -> None:
+        self._log("prepare", trial)
         action = self._action(trial)
+        self._drawn = (trial.trial_id, action)
+        self.prepared.append(trial.trial_id)
+        if self.prepare_sleep:
+            time.sleep(self.prepare_sleep)
+        if action == "unprepared":
+            raise TrialAborted("link not up: no ground truth")
+
+    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+        self._log("execute", trial)
+        drawn, self._drawn = self._drawn, None
+        action = drawn[1] if drawn and drawn[0] == trial.trial_id else self._action(trial)
         if self.sleep:
             time.sleep(self.sleep)
+        if action == "ask":
+            ask = self.options.operator
+            if ask is None or not ask(f"place obstacle O2 for trial {trial.trial_id}"):
+                raise TrialAborted("operator declined: place obstacle O2")
+        if action == "partial":
+            record = fake_record(trial)
+            half = len(record.ground_truth) // 2
+            record.ground_truth = record.ground_truth[:half]
+            record.termination = "aborted"
+            record.duration = float(record.ground_truth[-1, 0])
+            raise TrialAborted("ground truth silent for 0.8 s", record=record)
         if action == "abort":
             raise TrialAborted("measurement gap of 0.8 s")
         if action == "protocol":
@@ -219,6 +257,13 @@ class FakeOperatorBackend(FakeBackend):
 
     name: ClassVar[str] = "fake-robot"
     parallel: ClassVar[bool] = False
+    operator: ClassVar[bool] = True
+
+
+class ParallelOperatorBackend(FakeBackend):
+    """Claims ``parallel`` but needs an operator: ``--jobs N`` must still refuse it."""
+
+    name: ClassVar[str] = "parallel-robot"
     operator: ClassVar[bool] = True
 
 

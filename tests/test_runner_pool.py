@@ -32,7 +32,8 @@ def _run(path: Path, trials, jobs: int, script: dict | None = None, **settings):
 
 def test_two_jobs_store_the_same_results_as_one(tmp_path: Path) -> None:
     trials = _pose_trials()
-    script = {"order:3": ["abort", "ok"], "order:5": ["robot"], "order:7": ["abort"] * 3}
+    script = {"order:3": ["abort", "ok"], "order:5": ["robot"], "order:7": ["abort"] * 3,
+              "order:9": ["partial", "ask"]}  # fmt: skip
     s1, r1, sum1 = _run(tmp_path / "one.db", trials, 1, script)
     s2, r2, sum2 = _run(tmp_path / "two.db", trials, 2, script)
     assert sum1.status == sum2.status == "completed"
@@ -47,6 +48,17 @@ def test_two_jobs_store_the_same_results_as_one(tmp_path: Path) -> None:
         if a is not None:
             np.testing.assert_array_equal(a.ground_truth, b.ground_truth)
             np.testing.assert_array_equal(a.attained, b.attained)
+
+    # partial records and the backend's (auto-confirmed) requests, identical in the workers
+    def partials(store, rid):
+        return sorted((a["trial_id"], a["attempt"], a["partial_samples"]) for a in store.attempts(rid))  # fmt: skip
+
+    assert partials(s1, r1) == partials(s2, r2) and any(p[2] for p in partials(s1, r1))
+    t9 = trials[9].trial_id
+    np.testing.assert_array_equal(s1.attempt_record(r1, t9, 1).ground_truth, s2.attempt_record(r2, t9, 1).ground_truth)  # fmt: skip
+    keep = ("trial_id", "attempt", "step", "by", "source")
+    c1, c2 = ([{k: c[k] for k in keep} for c in s.confirmations(r) if c["source"] == "backend"] for s, r in ((s1, r1), (s2, r2)))  # fmt: skip
+    assert c1 == c2 == [{"trial_id": t9, "attempt": 2, "step": f"place obstacle O2 for trial {t9}", "by": "auto", "source": "backend"}]  # fmt: skip
     m1, m2 = s1.metrics(r1), s2.metrics(r2)
     assert m1 and [m.to_json() for m in m1] == [m.to_json() for m in m2]
     assert [m.samples for m in m1] == [m.samples for m in m2]
@@ -54,11 +66,14 @@ def test_two_jobs_store_the_same_results_as_one(tmp_path: Path) -> None:
 
 def test_a_dying_worker_is_replaced_and_its_trial_retried(tmp_path: Path) -> None:
     trials = make_schedule(6)
-    store, rid, summary = _run(tmp_path / "s.db", trials, 2, {"order:1": ["crash"], "order:4": ["crash"] * 3}, state_dir=str(tmp_path))  # fmt: skip
+    store, rid, summary = _run(tmp_path / "s.db", trials, 2, {"order:1": ["crash", "partial"], "order:4": ["crash"] * 3}, state_dir=str(tmp_path))  # fmt: skip
     rows = store.trials(rid)
-    assert rows[1].outcome == "completed" and rows[1].attempts == 2
+    assert rows[1].outcome == "completed" and rows[1].attempts == 3
+    # renumbered after the lost attempt, the partial record stays with its attempt
+    assert [a["partial_samples"] is not None for a in store.attempts(rid, rows[1].trial_id)] == [False, True, False]  # fmt: skip
+    assert store.attempt_record(rid, rows[1].trial_id, 2).termination == "aborted"
     assert rows[4].outcome == "infrastructure_error" and "worker process died" in rows[4].reason
-    assert [a["outcome"] for a in store.attempts(rid, rows[1].trial_id)] == ["infrastructure_error", "completed"]  # fmt: skip
+    assert [a["outcome"] for a in store.attempts(rid, rows[1].trial_id)] == ["infrastructure_error"] * 2 + ["completed"]  # fmt: skip
     assert sum(r.outcome == "completed" for r in rows) == 5
 
 

@@ -236,3 +236,45 @@ def test_a_version_1_store_is_migrated_forward(tmp_path: Path) -> None:
     with Store(path, readonly=True) as store:
         cols = {r[1] for r in store._db.execute("PRAGMA table_info(metrics)")}
         assert {"warning", "position"} <= cols
+
+
+def test_a_version_2_store_is_migrated_forward_and_keeps_its_confirmations(tmp_path: Path) -> None:
+    path = tmp_path / "s.db"
+    with Store(path) as store:
+        rid, trials = _new_run(store)
+        store.store_trial(rid, _result(trials[0]))
+    db = sqlite3.connect(path)
+    db.executescript(
+        "DROP TABLE attempt_records; ALTER TABLE confirmations DROP COLUMN source;"
+        "UPDATE schema_version SET version = 2;"
+    )
+    db.close()
+    with Store(path) as store:
+        assert [c["source"] for c in store.confirmations(rid)] == ["setup"]
+        assert store.attempts(rid, trials[0].trial_id)[0]["partial_samples"] is None
+        assert store._db.execute("SELECT version FROM schema_version").fetchone()[0] == 3
+
+
+def test_partial_records_round_trip_and_an_unstorable_one_is_named(tmp_path: Path) -> None:
+    from isoplan.runner.execute import RecordedAttempt
+
+    with Store(tmp_path / "s.db") as store:
+        rid, trials = _new_run(store)
+        t = trials[0]
+        partial = fake_record(t)
+        partial.termination = "aborted"
+        broken = fake_record(t)
+        broken.extras = {"handle": object()}  # not JSON: cannot be stored
+        infra = Outcome.INFRASTRUCTURE_ERROR
+        result = TrialResult(
+            t, infra, "gap", now(), now(),
+            attempts=[RecordedAttempt(1, infra, "gap", now(), now(), partial),
+                      RecordedAttempt(2, infra, "gap", now(), now(), broken)],
+        )  # fmt: skip
+        store.store_trial(rid, result)
+        got = store.attempt_record(rid, t.trial_id, 1)
+        np.testing.assert_array_equal(got.ground_truth, partial.ground_truth)
+        assert got.termination == "aborted" and store.attempt_record(rid, t.trial_id, 2) is None
+        second = store.attempts(rid, t.trial_id)[1]
+        assert second["reason"].startswith("gap; partial record not storable")
+        assert store.record(rid, t.trial_id) is None and store.eligible(rid) == []
