@@ -111,7 +111,7 @@ class ZenohBackend(Backend):
         self.keys = KeyScheme.from_profile(self.profile)
         self.X_MF = Planar.of(self.profile.map_from_facility)
         self.X_FG = Planar.of(self.profile.ground_truth_from_facility).inverse()
-        self._operator = Operator(options.settings)
+        self._operator = Operator(options.settings, options.operator)
         self._session: Any = None
         self._entities: list[Any] = []
         self._goal_pub: Any = None
@@ -312,10 +312,8 @@ class _TrialRun:
     def _abort(self, reason: str) -> None:
         """Raise ``TrialAborted``; what was measured so far rides along as ``exc.record``
         (termination ``aborted``), so a runner can keep it."""
-        exc = TrialAborted(f"trial {self.trial.trial_id}: {reason}")
-        if self.t0_ns is not None:
-            exc.record = self._record("aborted")  # type: ignore[attr-defined]
-        raise exc
+        record = self._record("aborted") if self.t0_ns is not None else None
+        raise TrialAborted(f"trial {self.trial.trial_id}: {reason}", record=record)
 
     def _sleep(self) -> None:
         time.sleep(POLL)
@@ -403,7 +401,10 @@ class _TrialRun:
             asked = True
 
     def _operator(self, step: str) -> None:
+        began = time.monotonic()
         how = self.b._operator.confirm(step)
+        # time with the operator is not the trial's: the runner pauses its deadline too
+        self.wall_deadline += time.monotonic() - began
         self.pre_events.append(f"{how}: {step}")
 
     def _distance_to(self, pose: Pose2) -> float:

@@ -1,9 +1,11 @@
 """Operator prompts of the zenoh backend (the lab's person in the loop) and their record.
 
-The runner may hand a ``prompt`` callable in the backend settings (``prompt(text) -> bool``);
-otherwise ``yes: true`` confirms every step (recorded as auto-confirmed), and without either
-the backend asks on the terminal. A refused step or no terminal aborts the trial
-(``TrialAborted``): the backend never goes on without the confirmation it asked for.
+Under ``isoplan run`` the runner's channel ``BackendOptions.operator`` asks (on the terminal
+with the progress display paused, or at once under ``--yes``) and stores each confirmation
+with its time. Used outside a run: a ``prompt`` callable in the settings (kept for direct
+callers), else ``yes: true`` confirms every step (recorded as auto-confirmed), else the
+terminal. A refused step or no terminal aborts the trial (``TrialAborted``): the backend
+never goes on without the confirmation it asked for.
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ def _terminal(text: str) -> bool:
 class Operator:
     """Asks for one step at a time and keeps each confirmation as ``(step, how)``."""
 
-    def __init__(self, settings: Mapping[str, Any]) -> None:
-        self._prompt: Prompt | None = settings.get("prompt")
+    def __init__(self, settings: Mapping[str, Any], channel: Prompt | None = None) -> None:
+        self._prompt: Prompt | None = channel if channel is not None else settings.get("prompt")
         yes = settings.get("yes", False)
         self._yes = (
             yes.strip().lower() in ("1", "true", "yes") if isinstance(yes, str) else bool(yes)
