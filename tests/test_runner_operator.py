@@ -212,3 +212,16 @@ def test_a_record_rejected_as_malformed_is_kept_as_the_attempt_partial(tmp_path:
     end = _attempt(backend, trial, 10.0)
     assert end.outcome is Outcome.INFRASTRUCTURE_ERROR and end.record is None
     assert end.partial is not None and end.partial.trial_id == wrong.trial_id
+
+
+def test_the_zenoh_backend_asks_through_the_runner_channel_first() -> None:
+    """backends/zenoh takes ``BackendOptions.operator`` over its fallback settings."""
+    from isoplan.backends.zenoh.operator import Operator
+    from isoplan.spec.errors import TrialAborted
+
+    asked: list[str] = []
+    assert Operator({}, lambda s: asked.append(s) or True).confirm("place the robot at P0") == "confirmed"  # fmt: skip
+    assert asked == ["place the robot at P0"]
+    with pytest.raises(TrialAborted, match="operator declined"):  # the channel wins over yes
+        Operator({"yes": "true"}, lambda s: False).confirm("place the robot at P0")
+    assert Operator({"yes": "true"}).confirm("x") == "auto-confirmed"
