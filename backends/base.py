@@ -55,8 +55,8 @@ class BackendOptions:
     wall-clock deadline while asking, confirms at once under ``--yes`` (recorded ``yes``) or
     for a backend without an operator (``auto``), and stores every confirmation with its
     time beside the set-up steps. Call it only inside ``prepare`` or ``execute``; it is None
-    when the backend is built outside a run, and never given to ``--jobs N`` workers of an
-    operator backend (those are refused).
+    when the backend is built outside a run. Only backends without an operator run in
+    ``--jobs N`` workers (others are refused); there it confirms at once (``auto``).
     """
 
 

@@ -117,6 +117,26 @@ def test_time_at_an_operator_request_does_not_count_against_the_deadline(tmp_pat
     assert row.outcome == "infrastructure_error" and "deadline" in row.reason
 
 
+def test_ctrl_c_at_a_backend_request_abandons_the_trial_at_once(tmp_path: Path) -> None:
+    import os
+    import signal
+
+    from isoplan.runner.execute import StopController
+
+    asked: list[str] = []
+
+    def operator(text: str) -> str:
+        asked.append(text)
+        os.kill(os.getpid(), signal.SIGINT)  # the operator presses Ctrl-C once
+        raise AssertionError("the request was not abandoned")
+
+    trials = [make_trial(i) for i in range(2)]
+    with StopController() as controller:
+        store, rid, summary, _ = _run(tmp_path, trials, _factory({"*": ["ask"]}), ask=operator, controller=controller)  # fmt: skip
+    assert summary.status == "interrupted" and store.counts(rid) == {"pending": 2}
+    assert store.confirmations(rid) == [] and len(asked) == 1  # no retry asked again
+
+
 def test_cli_yes_reaches_the_backend_and_jobs_refuse_an_operator_backend(tmp_path: Path, capsys) -> None:  # fmt: skip
     plan, store = str(small_plan(tmp_path, trials=2)), str(tmp_path / "s.db")
     code = main(["run", plan, "--backend", ROBOT, "--yes", "--store", store, "--no-bag", "-o", 'script={"*": ["ask"]}'])  # fmt: skip
@@ -127,7 +147,8 @@ def test_cli_yes_reaches_the_backend_and_jobs_refuse_an_operator_backend(tmp_pat
     assert rows == [("yes", "backend")] and asked == 4  # 2 loads x 2 trials
     capsys.readouterr()
     code = main(["run", plan, "--backend", "fakes:ParallelOperatorBackend", "--yes", "--jobs", "2", "--store", store])  # fmt: skip
-    assert code == 2 and "--jobs 2 is not allowed" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert code == 2 and "needs an operator at the terminal; --jobs 2 is not allowed" in err
 
 
 def test_the_worker_pool_refuses_an_operator_backend() -> None:

@@ -96,7 +96,8 @@ def _settings(connect: str | None, log: str | None, profile: str | None, options
 def _check_backend(cls: type[Backend], trials: Any, jobs: int, yes: bool) -> None:
     check_capabilities(cls, trials)
     if jobs > 1 and (not cls.parallel or cls.operator):
-        raise UsageError(f"backend '{cls.name}' runs one trial at a time; --jobs {jobs} is not allowed")  # fmt: skip
+        why = "needs an operator at the terminal" if cls.operator else "runs one trial at a time"
+        raise UsageError(f"backend '{cls.name}' {why}; --jobs {jobs} is not allowed")
     if cls.operator and not yes and not sys.stdin.isatty():
         raise UsageError(
             f"backend '{cls.name}' needs an operator to confirm the set-up steps: "
