@@ -304,8 +304,6 @@ def _carried(exc: BaseException) -> TrialRecord | None:
 def _attempt(backend: Backend, trial: Trial, deadline: float) -> AttemptEnd:
     """One attempt: ``prepare`` (no deadline), then ``execute`` within ``deadline`` s."""
     infra = Outcome.INFRASTRUCTURE_ERROR
-    clock = DeadlineClock()
-    t0 = time.monotonic()
     try:
         backend.prepare(trial)
         t0 = time.monotonic()
