@@ -12,9 +12,9 @@ import importlib
 import sys
 
 import click
+from isoplan.spec.errors import IsoplanError
 
 from isoplan import __version__
-from isoplan.spec.errors import IsoplanError
 
 COMMANDS: dict[str, str] = {
     "validate": "Check a plan: schema, units and the clause-4 test conditions.",

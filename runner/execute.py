@@ -274,17 +274,6 @@ def classify(trial: Trial, record: TrialRecord) -> tuple[Outcome, str]:
     return Outcome.COMPLETED, ""
 
 
-@dataclass(frozen=True)
-class RecordedAttempt(Attempt):
-    """An attempt that ended without a result but left what it observed (``partial``).
-
-    E.g. ``TrialAborted.record`` after a measurement gap mid-trial, or a record rejected as
-    malformed; the store keeps it per attempt (``attempt_records``), never in the results.
-    """
-
-    partial: TrialRecord | None = None
-
-
 class AttemptEnd(NamedTuple):
     """How one attempt ended: its outcome, the record (eligible outcomes only), the partial
     record of a failed attempt, and whether the backend needs a restart."""
@@ -368,7 +357,7 @@ def execute_trial(
                 end = _attempt(backend, trial, deadline)
             confirmations += asked
         outcome, reason, record = end.outcome, end.reason, end.record
-        attempts.append(RecordedAttempt(number, outcome, reason, a_start, now(), end.partial))
+        attempts.append(Attempt(number, outcome, reason, a_start, now(), end.partial))
         if end.broken and restart is not None:
             backend.close()
             backend = restart()

@@ -54,6 +54,10 @@ class Attempt:
     reason: str
     started: str
     ended: str
+    partial: TrialRecord | None = None
+    """What an attempt that ended without a result observed (e.g. ``TrialAborted.record``
+    after a measurement gap, or a record rejected as malformed); stored per attempt in
+    ``attempt_records``, never in the results."""
 
 
 @dataclass

@@ -379,7 +379,7 @@ class Store:
     def store_trial(self, run_id: str, result: TrialResult) -> None:
         """Store one finished trial (outcome, attempts, record, confirmations) atomically.
 
-        An attempt carrying a ``partial`` record (``execute.RecordedAttempt``) has it stored
+        An attempt carrying a ``partial`` record (``Attempt.partial``) has it stored
         in ``attempt_records``; one that cannot be encoded is named in the attempt's reason.
 
         Raises:
@@ -389,7 +389,7 @@ class Store:
         reasons = {a.attempt: a.reason for a in result.attempts}
         partials = []
         for a in result.attempts:
-            partial = getattr(a, "partial", None)
+            partial = a.partial
             if partial is None:
                 continue
             try:

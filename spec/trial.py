@@ -22,7 +22,12 @@ Pose2 = tuple[float, float, float]
 """(x_m, y_m, theta_deg) in the facility frame."""
 
 ClauseName = Literal[
-    "pose", "obstacle_detection", "obstacle_avoidance", "path_deviation", "narrow_passage", "mapping"
+    "pose",
+    "obstacle_detection",
+    "obstacle_avoidance",
+    "path_deviation",
+    "narrow_passage",
+    "mapping",
 ]
 
 CLAUSE_NUMBERS: dict[str, str] = {

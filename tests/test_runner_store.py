@@ -256,7 +256,7 @@ def test_a_version_2_store_is_migrated_forward_and_keeps_its_confirmations(tmp_p
 
 
 def test_partial_records_round_trip_and_an_unstorable_one_is_named(tmp_path: Path) -> None:
-    from isoplan.runner.execute import RecordedAttempt
+    from isoplan.runner.outcomes import Attempt
 
     with Store(tmp_path / "s.db") as store:
         rid, trials = _new_run(store)
@@ -268,8 +268,8 @@ def test_partial_records_round_trip_and_an_unstorable_one_is_named(tmp_path: Pat
         infra = Outcome.INFRASTRUCTURE_ERROR
         result = TrialResult(
             t, infra, "gap", now(), now(),
-            attempts=[RecordedAttempt(1, infra, "gap", now(), now(), partial),
-                      RecordedAttempt(2, infra, "gap", now(), now(), broken)],
+            attempts=[Attempt(1, infra, "gap", now(), now(), partial),
+                      Attempt(2, infra, "gap", now(), now(), broken)],
         )  # fmt: skip
         store.store_trial(rid, result)
         got = store.attempt_record(rid, t.trial_id, 1)
