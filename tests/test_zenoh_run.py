@@ -25,6 +25,7 @@ SMALL = {
     "      - {path: straight, load: none}\n",
     "obstacle_detection": "tests:\n  obstacle_detection:\n    objects: [O2]\n"
     "    lateral: centre\n    loads: none\n    trials: 2\n",
+    "narrow_passage": "tests:\n  narrow_passage:\n    clearances: [50 mm]\n    trials: 1\n",
 }
 
 
@@ -224,3 +225,29 @@ def test_pose_plan_on_a_robot_known_only_by_its_lab_profile(tmp_path: Path) -> N
     for _, rec in got:
         assert rec.extras["ground_truth_key"] == "courier/vrpn_mocap/courier_x/pose"
         assert np.hypot(*(rec.attained[0, :2] - (5.0, 0.0))) < 0.01
+
+
+def test_a_refused_passage_over_zenoh_is_the_robots_refusal(router: str, tmp_path: Path) -> None:
+    """670 mm < w + 2 x inflation: the simulated robot refuses at once, as in the batch run,
+    and the zenoh record says so (not a time limit)."""
+    plan = small_plan(tmp_path, "narrow_passage")
+    assert run(plan, tmp_path / "drake.db") == 0
+    ((_, ref),) = records(tmp_path / "drake.db")
+    assert ref.termination == "aborted_by_robot"
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+         "--plan", str(plan), "--speed", SPEED],
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
+                   "--retries", "0")  # fmt: skip
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+    assert code == 0
+    ((row, rec),) = records(tmp_path / "zenoh.db")
+    assert row.outcome == "failed_by_robot" and rec.termination == "aborted_by_robot"
+    reasons = [e.detail for e in rec.events if e.kind == "aborted_by_robot"]
+    assert any("no opening fits" in r for r in reasons), rec.events
+    assert rec.duration < 10.0 and not rec.contacts()

@@ -496,6 +496,14 @@ class _TrialRun:
                 return
             self._sleep()
 
+    def _refused(self) -> bool:
+        """The robot reported on the events channel that it gave up this trial (e.g. the
+        simulated robot refusing a passage too narrow for it)."""
+        observer = self.b.observer
+        return observer is not None and any(
+            kind == "aborted_by_robot" for _, kind, _ in observer.since(self.t0_ns)
+        )
+
     def _drive(self) -> str:
         """Send the goals in order; return the termination (``TrialRecord.termination``)."""
         trial, timeouts = self.trial, self.profile.timeouts
@@ -509,6 +517,8 @@ class _TrialRun:
             next_heavy = 0.0
             while True:
                 self._check()
+                if self._refused():
+                    return "aborted_by_robot"  # its reason is an observed event (_record)
                 t = self._now()
                 if t > trial.time_limit:
                     self.events.append(Event(t, "aborted_by_robot", f"time limit at goal {i}"))
