@@ -236,3 +236,33 @@ def test_short_pair_is_located_on_the_list() -> None:
         PlanError, match=r"tests.mapping.area: too few values: item \[1\] is missing"
     ):
         plan_from_document(doc)
+
+
+@pytest.mark.parametrize(
+    "clause, setting, message",
+    [
+        (
+            "pose",
+            "goal_tolerance: -3 mm",
+            "tests.pose.goal_tolerance: Input should be greater than 0",
+        ),
+        ("pose", "time_limit: 0 s", "tests.pose.time_limit: Input should be greater than 0"),
+        (
+            "pose",
+            "travel_distance: -5 m",
+            "tests.pose.travel_distance: Input should be greater than 0",
+        ),
+        (
+            "pose",
+            "standstill_speed: -1 mm/s",
+            "tests.pose.standstill_speed: Input should be greater",
+        ),
+        ("obstacle_detection", "lateral_offset: -10 mm", "lateral_offset: Input should be greater"),
+        ("mapping", "area: [-8 m, 6 m]", "tests.mapping.area: the area's sides must be > 0 m"),
+    ],
+)
+def test_lengths_and_times_that_must_be_positive(clause: str, setting: str, message: str) -> None:
+    text = f"extends: {PLANS / (clause + '.yaml')}\ntests:\n  {clause}:\n    {setting}\n"
+    with pytest.raises(PlanError) as err:
+        load_plan_text(text, "neg.yaml", str(PLANS))
+    assert message in str(err.value) and "neg.yaml:4:" in str(err.value)

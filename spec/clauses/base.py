@@ -220,11 +220,13 @@ class TestSection(Model):
     goal_tolerance: LuLength = spec_field(
         description="Distance from the final command pose within which the goal counts as reached.",
         lu_default=0.5,
+        gt=0,
     )
     time_limit: Duration | None = spec_field(
         None,
         description="Time allowed per trial (default: 10 s + 3 x path length / speed + 5 s "
         "per stop).",
+        gt=0,
     )
     accept: dict[str, str] = spec_field(
         default_factory=dict,

@@ -39,6 +39,7 @@ from isoplan.spec.geometry import (
     mapping_loop,
 )
 from isoplan.spec.units import Length
+from pydantic import field_validator
 
 if TYPE_CHECKING:
     from isoplan.spec.trial import Feature, Solid
@@ -81,6 +82,16 @@ class MappingTest(TestSection):
         default_text="[8 L_U, 6 L_U]",
         project_default=True,
     )
+
+    @field_validator("area")
+    @classmethod
+    def _positive_area(cls, value: tuple[float, float]) -> tuple[float, float]:
+        if min(value) <= 0:
+            raise ValueError(
+                f"the area's sides must be > 0 m (got {value[0]:g} m x {value[1]:g} m)"
+            )
+        return value
+
     features: Literal["default"] | list[InlineFeature] = spec_field(
         "default",
         description="Reference features: 'default' (the built-in layout) or a surveyed list "

@@ -166,6 +166,7 @@ class ObstacleDetectionTest(TestSection):
         description="Reaction = lateral offset from the path above this.",
         clause="6",
         lu_default=0.1,
+        gt=0,
     )
     configurations: list[DetectionCombination] | None = spec_field(
         None, description=CONFIGURATIONS_DESCRIPTION

@@ -35,6 +35,7 @@ class PathAxes(Model):
         "manufacturer may specify another distance (4.5).",
         clause="4.5",
         lu_default=5.0,
+        gt=0,
     )
 
 

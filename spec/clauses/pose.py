@@ -65,6 +65,7 @@ class PoseTest(PathAxes, TestSection):
         clause="5.3",
         default_text="0.01 x speed",
         project_default=True,
+        gt=0,
     )
     standstill_time: Duration = spec_field(
         1.0,
