@@ -112,6 +112,8 @@ def load_lab_profile(path: str) -> LabProfile:
         raise PlanError(Issue(f"cannot read lab profile: {exc.strerror}", file=str(path))) from exc
     except yaml.YAMLError as exc:
         raise PlanError(Issue(f"lab profile is not valid YAML: {exc}", file=str(path))) from exc
+    except UnicodeDecodeError as exc:
+        raise PlanError(Issue(f"lab profile is not a YAML text file: {exc.reason}", file=str(path))) from exc  # fmt: skip
     if data is None:
         data = {}
     if isinstance(data, dict) and set(data) == {"zenoh"}:

@@ -19,12 +19,17 @@ LAYOUTS = (("t", "x", "y", "theta_deg"), ("t", "x", "y", "qz", "qw"))
 
 def read_csv(path: Path) -> Track:
     """Read a CSV trajectory into a :class:`Track` (file order, not yet cleaned)."""
+    skip = 0
     try:
         with path.open(encoding="utf-8") as f:
             header, skip = _header(f, path)
             table = np.loadtxt(f, delimiter=",", comments="#", dtype=np.float64, ndmin=2)
     except OSError as exc:
         raise BackendUnavailable(f"cannot read CSV file {path}: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise BackendProtocolError(
+            f"{path}: not a CSV text file (t,x,y,theta_deg or t,x,y,qz,qw): {exc.reason}"
+        ) from exc
     except ValueError as exc:
         raise BackendProtocolError(
             f"{path}: bad CSV data (rows counted from 0 after the header on line {skip}): {exc}"
@@ -58,4 +63,7 @@ def _header(f, path: Path) -> tuple[list[str], int]:
                 f"{path}:{number}: CSV header {line.strip()!r} lacks the columns "
                 "t,x,y,theta_deg or t,x,y,qz,qw"
             )
+    raise BackendProtocolError(
+        f"{path}: CSV file has no header line (t,x,y,theta_deg or t,x,y,qz,qw)"
+    )
     raise BackendProtocolError(f"{path}: CSV file is empty")

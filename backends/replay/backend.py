@@ -41,6 +41,7 @@ class ReplayBackend(Backend):
     def __init__(self, options: BackendOptions) -> None:
         super().__init__(options)
         self.profile = resolve_profile(options)
+        self.log = _log_path(options)
         self.segments: Segmentation = {}
         self.split: list[str] = []
         self._cache: dict[Path, Recording] = {}
@@ -55,12 +56,7 @@ class ReplayBackend(Backend):
 
     def open(self) -> None:
         """Read and segment the log. Raises ``BackendUnavailable`` / ``PlanError`` / ``BackendError``."""
-        given = self.options.settings.get("log")
-        if not given:
-            raise BackendUnavailable("the replay backend needs a log: isoplan run PLAN --backend replay --log PATH")  # fmt: skip
-        path = Path(str(given)).expanduser()
-        if not path.exists():
-            raise BackendUnavailable(f"log {path} does not exist")
+        path = self.log
         from isoplan.backends.replay.manifest import is_manifest, manifest_segments
 
         if is_manifest(path):
@@ -124,3 +120,14 @@ def _logs_in(path: Path) -> list[Path]:
     if not found:
         raise BackendUnavailable(f"{path}: no bag, .mcap, .db3, TUM or CSV file in this directory")
     return found
+
+
+def _log_path(options: BackendOptions) -> Path:
+    """The ``--log`` path, checked before the run is recorded: given, and existing."""
+    given = options.settings.get("log")
+    if not given:
+        raise BackendUnavailable("the replay backend needs a log: isoplan run PLAN --backend replay --log PATH")  # fmt: skip
+    path = Path(str(given)).expanduser()
+    if not path.exists():
+        raise BackendUnavailable(f"log {path} does not exist")
+    return path

@@ -71,6 +71,8 @@ def read_manifest(path: Path) -> list[ManifestEntry]:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise PlanError(Issue(f"cannot read replay manifest: {exc}", file=str(path))) from exc
+    except UnicodeDecodeError as exc:
+        raise PlanError(Issue(f"not a replay manifest (a YAML text file): {exc.reason}", file=str(path))) from exc  # fmt: skip
     if not isinstance(data, list) or not data:
         raise PlanError(Issue("a replay manifest is a non-empty list of {trial, file, start, end}", file=str(path)))  # fmt: skip
     entries: list[ManifestEntry] = []

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import click
+from isoplan.runner.output import write_output
 from isoplan.spec.compiler import Schedule, compile_plan, estimated_seconds
 from isoplan.spec.plan import load_plan
 from isoplan.spec.trial import CLAUSE_NUMBERS
@@ -25,19 +26,18 @@ def command(plan: str, as_json: bool, output: str | None) -> int:
     command_poses as [x_m, y_m, theta_deg], objects, set-up steps, time limit, ...).
     """
     schedule = compile_plan(load_plan(plan))
-    if as_json:
-        text = json.dumps(schedule.to_json(), indent=1)
-        if output:
-            with open(output, "w", encoding="utf-8") as fh:
-                fh.write(text + "\n")
-        else:
-            click.echo(text)
-        return 0
-    _table(schedule, plan)
+    text = json.dumps(schedule.to_json(), indent=1) + "\n" if as_json else _table(schedule, plan)
+    if output:
+        write_output(output, text)
+    else:
+        click.echo(text, nl=False)
     return 0
 
 
-def _table(schedule: Schedule, plan: str) -> None:
+def _table(schedule: Schedule, plan: str) -> str:
+    """The per-clause table as text (rendered by rich, 100 columns at least)."""
+    import io
+
     from rich.console import Console
     from rich.table import Table
 
@@ -64,9 +64,11 @@ def _table(schedule: Schedule, plan: str) -> None:
         total_time += seconds
     table.add_section()
     table.add_row("", "total", "", "", str(total_trials), _duration(total_time))
-    Console(width=max(Console().width, 100)).print(table)
+    buffer = io.StringIO()
+    Console(file=buffer, width=max(Console().width, 100)).print(table)
     if schedule.defaults_used:
-        click.echo(f"{len(schedule.defaults_used)} [default] values used (see --json).")
+        buffer.write(f"{len(schedule.defaults_used)} [default] values used (see --json).\n")
+    return buffer.getvalue()
 
 
 def _duration(seconds: float) -> str:

@@ -11,6 +11,7 @@ import json
 from typing import Any
 
 import click
+from isoplan.runner.output import write_output
 
 SCHEMA_ID = "https://isoplan.dev/schema/plan.schema.json"
 REFERENCE_BEGIN = "<!-- BEGIN GENERATED REFERENCE (isoplan schema --markdown) -->"
@@ -153,8 +154,7 @@ def command(markdown: bool, output: str | None) -> int:
     """Print the JSON Schema of the plan language (for editors and CI checks)."""
     text = markdown_reference() if markdown else schema_text()
     if output:
-        with open(output, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        write_output(output, text)
     else:
         click.echo(text, nl=False)
     return 0
