@@ -63,3 +63,16 @@ def test_binary_garbage_lab_profile(tmp_path: Path) -> None:
     profile.write_bytes(GARBAGE)
     with pytest.raises(PlanError, match="lab profile is not a YAML text file"):
         load_lab_profile(str(profile))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--jobs", "100000"], "use at most --jobs"),
+        (["--deadline-grace", "nan"], "--deadline-grace must be a finite number"),
+    ],
+)
+def test_run_options_out_of_range(tmp_path: Path, capsys, args: list[str], message: str) -> None:
+    store = tmp_path / "s.db"
+    code, err = run_cli(capsys, "run", POSE, "--store", str(store), *args)
+    assert code == 2 and message in err and not store.exists()

@@ -9,6 +9,7 @@ plan and backend. The last line printed is always ``run: <RUN_ID>``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import socket
 import sys
@@ -95,6 +96,9 @@ def _settings(connect: str | None, log: str | None, profile: str | None, options
 
 def _check_backend(cls: type[Backend], trials: Any, jobs: int, yes: bool) -> None:
     check_capabilities(cls, trials)
+    cpus = os.cpu_count() or 1
+    if jobs > cpus:
+        raise UsageError(f"--jobs {jobs}: this machine has {cpus} CPUs; use at most --jobs {cpus}")
     if jobs > 1 and (not cls.parallel or cls.operator):
         why = "needs an operator at the terminal" if cls.operator else "runs one trial at a time"
         raise UsageError(f"backend '{cls.name}' {why}; --jobs {jobs} is not allowed")
@@ -176,6 +180,10 @@ def command(
     130 interrupted, 2 bad input (plan, store, backend, changed plan on --resume).
     The last line is always "run: <RUN_ID>".
     """
+    if not math.isfinite(deadline_grace):
+        raise UsageError(
+            f"--deadline-grace must be a finite number of seconds, not {deadline_grace}"
+        )
     settings_map = _settings(connect, log, profile, options)
     prepared = prepare(plan_path, accept_deviations)
     cls = load_backend(backend)
