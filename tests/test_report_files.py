@@ -167,3 +167,26 @@ def test_interrupted_run_lists_the_trials_not_run(tmp_path: Path) -> None:
     assert len(pending) == len(pairs) - 12
     assert all("not run" in t.reason for t in pending)
     jsonschema.validate(report.to_json(), REPORT_SCHEMA)
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        (lambda d: d.update(provenance=None), "'provenance' must be an object"),
+        (lambda d: d["clauses"][0].update(configurations=5), "not a valid report.json (TypeError"),
+        (lambda d: d["clauses"][0]["metrics"][0].update(value="abc"), "not a valid report.json"),
+    ],
+    ids=["null-provenance", "configurations-not-a-list", "value-not-a-number"],
+)
+def test_a_damaged_report_json_is_refused_by_name(
+    written: tuple[Path, Path, str], tmp_path: Path, capsys, damage, message: str
+) -> None:
+    doc = json.loads((written[0] / "report.json").read_text(encoding="utf-8"))
+    damage(doc)
+    bad = tmp_path / "damaged.json"
+    bad.write_text(json.dumps(doc), encoding="utf-8")
+    for args in (["report", str(bad), "--out", str(tmp_path / "o")],
+                 ["diff", str(written[0] / "report.json"), str(bad)]):  # fmt: skip
+        assert main(args) == 2
+        err = capsys.readouterr().err
+        assert f"{bad}: " in err and message in err and "Traceback" not in err

@@ -41,7 +41,7 @@ def load_report(ref: str, store_path: str | Path) -> ReportData:
             doc = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise StoreError(f"{path} is not a readable report.json: {exc}") from exc
-        return ReportData.from_json(doc)
+        return ReportData.from_json(doc, str(path))
     from isoplan.runner.store import Store
 
     with Store(store_path, readonly=True) as store:

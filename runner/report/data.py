@@ -264,11 +264,21 @@ class ReportData:
         }
 
     @classmethod
-    def from_json(cls, doc: Mapping[str, Any]) -> ReportData:
-        """Read a report.json document; raises StoreError when it is not one."""
+    def from_json(cls, doc: Mapping[str, Any], name: str = "report.json") -> ReportData:
+        """Read a report.json document (``name``: its file, for messages); raises StoreError
+        when it is not one."""
         from isoplan.runner.report.schema import check_report
 
-        check_report(doc)
+        check_report(doc, name)
+        try:
+            return cls._from_checked(doc)
+        except (TypeError, ValueError, KeyError, AttributeError) as exc:
+            raise StoreError(
+                f"{name}: not a valid report.json ({type(exc).__name__}: {exc})"
+            ) from None
+
+    @classmethod
+    def _from_checked(cls, doc: Mapping[str, Any]) -> ReportData:
         return cls(
             provenance=Provenance(**doc["provenance"]),
             plan=doc.get("plan") or {},

@@ -166,28 +166,33 @@ REPORT_SCHEMA: dict[str, Any] = {
 }
 
 
-def check_report(doc: Any) -> None:
-    """Raise StoreError unless ``doc`` looks like a report.json this isoplan can read."""
+def check_report(doc: Any, name: str = "report.json") -> None:
+    """Raise StoreError unless ``doc`` looks like a report.json this isoplan can read; the
+    messages name the file as ``name``."""
     if not isinstance(doc, Mapping):
-        raise StoreError("report.json: the document is not a JSON object")
+        raise StoreError(f"{name}: the document is not a JSON object")
     if doc.get("schema") != SCHEMA_ID:
-        raise StoreError(f"report.json: 'schema' is {doc.get('schema')!r}, expected {SCHEMA_ID!r}")
+        raise StoreError(f"{name}: 'schema' is {doc.get('schema')!r}, expected {SCHEMA_ID!r}")
     version = doc.get("schema_version")
     if version != SCHEMA_VERSION:
         raise StoreError(
-            f"report.json: schema_version {version!r} is not {SCHEMA_VERSION} (this isoplan)"
+            f"{name}: schema_version {version!r} is not {SCHEMA_VERSION} (this isoplan)"
         )
     for key in ("provenance", "plan", "clauses"):
         if key not in doc:
-            raise StoreError(f"report.json: missing '{key}'")
+            raise StoreError(f"{name}: missing '{key}'")
+    if not isinstance(doc["provenance"], Mapping) or not isinstance(doc["clauses"], list):
+        raise StoreError(f"{name}: 'provenance' must be an object and 'clauses' a list")
     missing = [k for k in _PROVENANCE_KEYS if k not in doc["provenance"]]
     if missing:
-        raise StoreError(f"report.json: provenance lacks {', '.join(missing)}")
+        raise StoreError(f"{name}: provenance lacks {', '.join(missing)}")
     for i, section in enumerate(doc["clauses"]):
+        if not isinstance(section, Mapping) or not isinstance(section.get("metrics"), list):
+            raise StoreError(f"{name}: clauses[{i}] must be an object with a list of metrics")
         for key in _SECTION["required"]:
             if key not in section:
-                raise StoreError(f"report.json: clauses[{i}] lacks '{key}'")
+                raise StoreError(f"{name}: clauses[{i}] lacks '{key}'")
         for j, m in enumerate(section["metrics"]):
             for key in _METRIC["required"]:
                 if key not in m:
-                    raise StoreError(f"report.json: clauses[{i}].metrics[{j}] lacks '{key}'")
+                    raise StoreError(f"{name}: clauses[{i}].metrics[{j}] lacks '{key}'")
