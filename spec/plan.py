@@ -52,7 +52,7 @@ from isoplan.spec.units import (
     Temperature,
     Text,
     UnitError,
-    check_amount,
+    check_threshold,
     convert,
 )
 from pydantic import (
@@ -295,7 +295,7 @@ def _check_thresholds(value: dict[str, str]) -> dict[str, str]:
     for metric, text in value.items():
         check_name(metric)
         try:
-            check_amount(text)
+            check_threshold(text)
         except UnitError as exc:
             raise ValueError(f"threshold of {metric}: {exc}") from None
     return value

@@ -248,6 +248,13 @@ def check_amount(text: str) -> None:
         parse_any(text)
 
 
+def check_threshold(text: str) -> None:
+    """Accept a regression threshold: a non-negative amount, e.g. ``'2 mm'`` or ``'10 %'``."""
+    check_amount(text)
+    if parse_quantity(text).magnitude < 0:
+        raise UnitError(f"'{text}': a threshold is a size of change, it cannot be negative")
+
+
 def check_limit(text: str) -> None:
     """Accept an acceptance criterion such as ``'< 20 mm'`` or ``'>= 0.9'``."""
     match = _LIMIT.match(text)

@@ -76,3 +76,16 @@ def test_run_options_out_of_range(tmp_path: Path, capsys, args: list[str], messa
     store = tmp_path / "s.db"
     code, err = run_cli(capsys, "run", POSE, "--store", str(store), *args)
     assert code == 2 and message in err and not store.exists()
+
+
+@pytest.mark.parametrize(
+    "threshold, message",
+    [
+        ("nosuch=2mm", "unknown result name 'nosuch'"),
+        ("A_p=-2mm", "cannot be negative"),
+        ("A_pp=2mm", "did you mean 'A_p'?"),
+    ],
+)
+def test_diff_thresholds_are_checked_before_anything_is_read(capsys, threshold, message) -> None:
+    code, err = run_cli(capsys, "diff", "a.json", "b.json", "--threshold", threshold)
+    assert code == 2 and message in err

@@ -18,8 +18,8 @@ from isoplan.runner.diff.stats import LocationMethod, classify, compare_samples,
 from isoplan.runner.report.data import MetricRow, Provenance, ReportData
 from isoplan.runner.report.quantities import amount_in, is_relative
 from isoplan.spec.errors import UsageError
-from isoplan.spec.metrics.names import canonical
-from isoplan.spec.units import UnitError
+from isoplan.spec.metrics.names import canonical, check_name
+from isoplan.spec.units import UnitError, check_threshold
 
 Mark = Literal[
     "regression",
@@ -219,6 +219,11 @@ def parse_cli_thresholds(items: Sequence[str]) -> dict[str, str]:
         key, sep, value = item.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise UsageError(f"--threshold {item!r}: write METRIC=AMOUNT, e.g. A_p=2mm")
+        try:
+            check_name(key.strip())
+            check_threshold(value.strip())
+        except (ValueError, UnitError) as exc:
+            raise UsageError(f"--threshold {item!r}: {exc}") from None
         out[key.strip()] = value.strip()
     return out
 
