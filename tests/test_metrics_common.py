@@ -212,3 +212,17 @@ def test_bootstrap_batches_give_the_same_interval(monkeypatch: pytest.MonkeyPatc
     whole = bootstrap_interval(x, stat, "batch")
     monkeypatch.setattr(common, "BOOTSTRAP_BATCH", 1000)
     assert bootstrap_interval(x, stat, "batch") == whole
+
+
+def test_mean_intervals_never_leave_the_quantitys_range() -> None:
+    from isoplan.spec.metrics.common import aggregate_metric, t_interval
+
+    common = {"clause": "c", "configuration": "k", "version": "1", "better": "lower"}
+    times = [2.0, 50.0]  # n = 2: the plain t-interval reaches far below 0 s
+    assert t_interval(np.array(times))[0] < 0
+    m = aggregate_metric(times, "mean", name="t", unit="s", **common)
+    assert m.ci_low == 0.0 and m.ci_high == t_interval(np.array(times))[1]
+    ratio = aggregate_metric([1.1, 2.3], "mean", name="r", unit="1", floor=1.0, **common)
+    assert ratio.ci_low == 1.0
+    tight = aggregate_metric([1.0, 1.1, 0.9, 1.0], "mean", name="x", unit="m", **common)
+    assert tight.ci_low == t_interval(np.array([1.0, 1.1, 0.9, 1.0]))[0] > 0  # untouched

@@ -30,13 +30,13 @@ from isoplan.spec.trial import Trial, TrialRecord
 CLAUSE = "obstacle_avoidance"
 VERSION = "7-1"
 
-# name -> (unit, better, aggregates)
-RESULTS: dict[str, tuple[str, str, tuple[str, ...]]] = {
-    "clearance": ("m", "higher", ("min", "mean")),
-    "path_length_ratio": ("1", "lower", ("mean",)),
-    "travel_time": ("s", "lower", ("mean",)),
-    "final_position_error": ("m", "lower", ("mean", "max")),
-    "final_orientation_error": ("deg", "lower", ("mean", "max")),
+# name -> (unit, better, aggregates, smallest possible value)
+RESULTS: dict[str, tuple[str, str, tuple[str, ...], float]] = {
+    "clearance": ("m", "higher", ("min", "mean"), 0.0),
+    "path_length_ratio": ("1", "lower", ("mean",), 1.0),
+    "travel_time": ("s", "lower", ("mean",), 0.0),
+    "final_position_error": ("m", "lower", ("mean", "max"), 0.0),
+    "final_orientation_error": ("deg", "lower", ("mean", "max"), 0.0),
 }
 
 
@@ -75,11 +75,11 @@ def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> 
         rate_metric([reached_goal(t, r) for t, r in pairs], name="success_rate", **common)
     ]
     per = [trial_values(t, r) for t, r in pairs]
-    for name, (unit, better, hows) in RESULTS.items():
+    for name, (unit, better, hows, floor) in RESULTS.items():
         vals = np.array([p[name] for p in per])
         for how in hows:
             out.append(aggregate_metric(vals, how, name=f"{name}_{how}", unit=unit,
-                                        better=better, **common))  # fmt: skip
+                                        better=better, floor=floor, **common))  # fmt: skip
     out.append(aggregate_metric([len(r.contacts()) for _, r in pairs], "sum",
                                 name="contact_count", unit="1", better="lower", **common))  # fmt: skip
     return keep(out)

@@ -258,11 +258,14 @@ def aggregate_metric(
     unit: str,
     version: str,
     better: Better,
+    floor: float = 0.0,
 ) -> Metric | None:
     """A metric over per-trial values (NaN values are dropped), or None if none are left.
 
-    Intervals: ``mean`` t-interval; ``std`` chi-square (None for n < 2); ``min``/``max`` seeded
-    percentile bootstrap; ``sum`` of counts: exact Poisson interval.
+    Intervals: ``mean`` t-interval with its lower end clipped at ``floor``, the smallest
+    value the quantity can take (every averaged result of clauses 6–10 is non-negative:
+    distances, times, absolute angles; the path-length ratio is >= 1); ``std`` chi-square (None for n < 2); ``min``/``max`` seeded percentile
+    bootstrap; ``sum`` of counts: exact Poisson interval.
     """
     x = np.asarray(values, dtype=float).ravel()
     x = x[np.isfinite(x)]
@@ -272,6 +275,8 @@ def aggregate_metric(
     interval: Interval
     if how == "mean":
         value, interval = float(x.mean()), t_interval(x)
+        if interval[0] is not None and interval[0] < floor:
+            interval = (floor, interval[1])
     elif how == "std":
         value = float(x.std(ddof=1))
         interval = sd_interval(value, x.size)
