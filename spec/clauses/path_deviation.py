@@ -32,6 +32,7 @@ from isoplan.spec.clauses.paths import (
     PathAxes,
     PathCombination,
     drop_straight_direction,
+    path_key,
     program_step,
 )
 from isoplan.spec.geometry import test_path
@@ -102,9 +103,8 @@ def configure(section: PathDeviationTest, ctx: Context, combo: dict[str, Any]) -
         "travel_distance": section.travel_distance,
         "pass_through_radius": section.pass_through_radius,
     }
-    parts = [f"path={path}"] + ([f"direction={direction}"] if direction else []) + [f"load={load}"]
     return Configuration(
-        key=",".join(parts),
+        key=path_key(path, direction, load),
         params=params,
         load=load,
         load_kg=kg,

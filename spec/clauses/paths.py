@@ -67,6 +67,15 @@ def program_step(path: str, direction: str | None, poses: tuple[Any, ...], how: 
     return f"Program the {path} path{turn}{how}: {named}"
 
 
+def path_key(path: str, direction: str | None, load: str) -> str:
+    """Configuration key of a path test (5, 8): ``path=P[,direction=D],load=L``."""
+    parts = [f"path={path}"]
+    if direction:
+        parts.append(f"direction={direction}")
+    parts.append(f"load={load}")
+    return ",".join(parts)
+
+
 def drop_straight_direction(combo: dict[str, Any]) -> dict[str, Any]:
     """The straight path has no direction: its configurations ignore the direction axis."""
     if combo.get("path") == "straight":

@@ -32,6 +32,7 @@ from isoplan.spec.clauses.paths import (
     PathAxes,
     PathCombination,
     drop_straight_direction,
+    path_key,
     program_step,
 )
 from isoplan.spec.geometry import test_path
@@ -110,7 +111,7 @@ def configure(section: PoseTest, ctx: Context, combo: dict[str, Any]) -> Configu
     }
     standstill = section.standstill_speed
     return Configuration(
-        key=_key(path, direction, load),
+        key=path_key(path, direction, load),
         params=params,
         load=load,
         load_kg=kg,
@@ -137,11 +138,3 @@ def configure(section: PoseTest, ctx: Context, combo: dict[str, Any]) -> Configu
             speed_step(ctx),
         ),
     )
-
-
-def _key(path: str, direction: str | None, load: str) -> str:
-    parts = [f"path={path}"]
-    if direction:
-        parts.append(f"direction={direction}")
-    parts.append(f"load={load}")
-    return ",".join(parts)
