@@ -117,7 +117,7 @@ def test_evaluate_clause_8() -> None:
     # (3.975 - y, y + 0.025): barycentre at sqrt(2) (0.2 + 0.025) from the corner
     assert ms["AT_p"].value == pytest.approx(math.sqrt(2) * 0.225, abs=1e-9)
     assert ms["RT_p"].n == 3 and ms["RT_p"].ci_low is not None
-    assert all(m.unit in ("m", "deg") and m.version == "8-2" for m in ms.values())
+    assert all(m.unit in ("m", "deg") and m.version == "8-3" for m in ms.values())
 
 
 def test_heading_beyond_a_corner_refers_to_the_incoming_leg_whatever_the_rounding() -> None:
@@ -149,3 +149,18 @@ def test_closed_path_stops_short_of_its_end_without_a_spurious_crossing() -> Non
     # without the gate a far crossing would be taken at the final station: never so now
     far = station_crossings(np.array([[0.0, 0.0]]), np.array([[0.0, -1.0]]), runs[0][2000:], 0.5)
     assert np.isnan(far).all()
+
+
+def test_a_turn_on_the_spot_at_the_end_is_no_heading_deviation() -> None:
+    """Along +x at 1 m/s heading 2 deg off, then at rest at P1 (0.5 s still, then a 90 deg
+    turn): the turn is not path following; the plain per-sample API still sees it."""
+    t = make_trial(trial_id="h", clause="path_deviation", configuration_key="S",
+                   command_poses=((4.0, 0.0, 0.0),), stops=(True,), measured=(False,),
+                   speed=1.0, evaluation={"station_spacing": 0.5, "corner_zone": 0.5})  # fmt: skip
+    drive = np.column_stack([np.arange(401) * 0.01, np.arange(401) * 0.01, np.zeros(401), np.full(401, 2.0)])  # fmt: skip
+    turn = np.column_stack([4.0 + np.arange(1, 351) * 0.01, np.full(350, 4.0), np.zeros(350),
+                            np.r_[np.full(50, 2.0), np.linspace(2.0, 92.0, 300)]])  # fmt: skip
+    gt = np.vstack([drive, turn])
+    ms = {m.name: m for m in evaluate([(t, make_record(t, gt))])}
+    assert ms["heading_deviation_max"].value == pytest.approx(2.0, abs=1e-9)
+    assert path_deviation(np.array([[0.0, 0.0], [4.0, 0.0]]), gt[:, 1:4]).heading_max == pytest.approx(92.0)  # fmt: skip

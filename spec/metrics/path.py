@@ -2,7 +2,9 @@
 
 Per trial: the deviation of every attained sample is its exact distance to the commanded
 polyline (closest point over all segments); max, mean and RMS over the samples; the heading
-deviation is recast(θ - heading of the closest segment), ties to the earlier segment; a
+deviation is recast(θ - heading of the closest segment), ties to the earlier segment, over
+the samples where the robot moves (a turn on the spot at the final pose is not following
+the path); a
 corner zone of ±``corner_zone`` (arc length) around every interior vertex is reported apart
 from the straight parts.
 
@@ -37,10 +39,11 @@ from isoplan.spec.metrics.geometry import (
     distance_to_segments,
     polyline_arclength,
 )
+from isoplan.spec.standstill import DEFAULT_STANDSTILL_RATIO, robust_speed
 from isoplan.spec.trial import Trial, TrialRecord
 
 CLAUSE = "path_deviation"
-VERSION = "8-2"
+VERSION = "8-3"
 STATION_CELLS = 2_000_000
 """Upper bound of stations × samples held at once by :func:`station_crossings`."""
 
@@ -275,6 +278,17 @@ def path_accuracy(
     return PathAccuracy(float(at), float(rt), pts, x, per_acc, per_rep)
 
 
+def _moving_heading(trial: Trial, gt: np.ndarray, dev: PathDeviation) -> tuple[float, ...]:
+    """Heading deviation max |Δθ|, mean |Δθ|, RMS Δθ over the samples where the robot moves
+    (speed above 1 % of the commanded speed): turning on the spot at the final pose is not
+    following the path. All samples when the robot never moved."""
+    h = dev.heading_error
+    moving = robust_speed(gt) > DEFAULT_STANDSTILL_RATIO * trial.speed
+    if moving.any():
+        h = h[moving]
+    return float(np.abs(h).max()), float(np.abs(h).mean()), float(np.sqrt(np.mean(h * h)))
+
+
 def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> list[Metric]:
     """Clause 8 results of one configuration (see docs/metrics.md for names and samples)."""
     if not pairs:
@@ -299,9 +313,8 @@ def evaluate(configuration: str, pairs: Sequence[tuple[Trial, TrialRecord]]) -> 
             vals = (d.max(), d.mean(), np.sqrt(np.mean(d * d))) if d.size else (np.nan,) * 3
             for stat, val in zip(("max", "mean", "rms"), vals, strict=True):
                 rows.setdefault(f"{name}_{stat}", []).append(float(val))
-        for stat, val in (("max", dev.heading_max), ("mean", dev.heading_mean),
-                          ("rms", dev.heading_rms)):  # fmt: skip
-            rows.setdefault(f"heading_deviation_{stat}", []).append(float(val))
+        for stat, val in zip(("max", "mean", "rms"), _moving_heading(trial, gt, dev), strict=True):
+            rows.setdefault(f"heading_deviation_{stat}", []).append(val)
     out: list[Metric | None] = []
     for name, vals in rows.items():
         unit = "deg" if name.startswith("heading") else "m"
