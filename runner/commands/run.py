@@ -276,7 +276,7 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
     if run.backend_version and run.backend_version != str(cls.version):
         progress.note(f"warning: run {run.id} began on {backend} {run.backend_version}; resuming on {cls.version}")  # fmt: skip
     total = len(store.trials(run.id))
-    progress.note(f"run {run.id}: {total} trials of {plan_path} on {backend} {cls.version}, store {store_path}")  # fmt: skip
+    progress.note(f"run {run.id}: {total} trial{'s' if total != 1 else ''} of {plan_path} on {backend} {cls.version}, store {store_path}")  # fmt: skip
 
     def check(trial: Any, record: Any) -> list[Any]:
         return list(validate_conditions(plan, record.conditions))
