@@ -44,7 +44,10 @@ __all__ = [
     "deserialize",
     "occupancy_grid",
     "odometry",
+    "odometry_cdr",
     "pose_stamped",
+    "pose_stamped_cdr",
+    "pose_stamped_records",
     "quaternion_from_yaw",
     "serialize",
     "stamp_ns",
@@ -291,3 +294,63 @@ CONDITION_TOPICS: tuple[ConditionTopic, ...] = (
     ConditionTopic("battery", "sensor_msgs/msg/BatteryState", "battery_pct", "percentage", 100.0),
 )
 """The sensor_msgs topics of clause-4 conditions (shared by the zenoh and replay backends)."""
+
+
+# --- vectorised CDR of fixed-size messages (run bags, benchmarks) ---------------------
+
+_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
+
+
+def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string (uint32 length with NUL, bytes, NUL) at body ``offset`` (4-aligned)."""
+    raw = text.encode() + b"\x00"
+    return len(raw).to_bytes(4, "little") + raw, offset + 4 + len(raw)
+
+
+def _pad(offset: int, align: int) -> bytes:
+    return b"\x00" * (-offset % align)
+
+
+def _fixed_records(stamps: np.ndarray, middle: bytes, values: np.ndarray) -> np.ndarray:
+    """(n, size) uint8 CDR messages of layout ``stamp.sec, stamp.nanosec, middle, float64
+    values``, the encapsulation header first."""
+    n, k = values.shape
+    dtype = np.dtype([("sec", "<i4"), ("nsec", "<u4"), ("mid", f"V{len(middle)}"), ("val", "<f8", (k,))])  # fmt: skip
+    arr = np.zeros(n, dtype=dtype)
+    arr["sec"] = stamps // 1_000_000_000
+    arr["nsec"] = stamps % 1_000_000_000
+    arr["mid"] = np.frombuffer(middle, dtype=f"V{len(middle)}")[0]
+    arr["val"] = values
+    header = np.broadcast_to(np.frombuffer(_ENCAPSULATION, np.uint8), (n, len(_ENCAPSULATION)))
+    return np.hstack([header, arr.view(np.uint8).reshape(n, dtype.itemsize)])
+
+
+def _pose_values(rows: np.ndarray) -> np.ndarray:
+    half = np.radians(rows[:, 3]) / 2.0
+    zeros = np.zeros(len(rows))
+    return np.column_stack([rows[:, 1], rows[:, 2], zeros, zeros, zeros, np.sin(half), np.cos(half)])  # fmt: skip
+
+
+def pose_stamped_records(stamps: np.ndarray, rows: np.ndarray, frame_id: str = "facility") -> np.ndarray:  # fmt: skip
+    """(n, size) uint8: ``geometry_msgs/msg/PoseStamped`` CDR of rows ``t, x, y, theta_deg``
+    stamped ``stamps`` (int64 ns); vectorised, byte-identical to ``serialize(pose_stamped(...))``."""
+    frame, end = _cdr_string(frame_id, 8)
+    middle = frame + _pad(end, 8)
+    return _fixed_records(stamps, middle, _pose_values(rows))
+
+
+def pose_stamped_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = "facility") -> list[bytes]:  # fmt: skip
+    """:func:`pose_stamped_records` as one ``bytes`` message per row."""
+    return [r.tobytes() for r in pose_stamped_records(stamps, rows, frame_id)]
+
+
+def odometry_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = "odom", child: str = "base_link") -> list[bytes]:  # fmt: skip
+    """``nav_msgs/msg/Odometry`` CDR per row (zero twist and covariances), like ``odometry``."""
+    frame, end = _cdr_string(frame_id, 8)
+    middle = frame + _pad(end, 4)
+    end += len(_pad(end, 4))
+    child_b, end = _cdr_string(child, end)
+    middle += child_b + _pad(end, 8)
+    pose = _pose_values(rows)
+    values = np.hstack([pose, np.zeros((len(rows), 36 + 6 + 36))])
+    return [r.tobytes() for r in _fixed_records(stamps, middle, values)]

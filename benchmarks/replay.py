@@ -3,7 +3,7 @@
 Generates once, into a temporary directory, an isoplan-style run bag (MCAP, zstd chunks):
 ``/isoplan/ground_truth`` at 1 kHz for an hour of back-to-back straight-path trials (rest
 at P0, 5 m at 0.25 m/s, rest at P1, return), with ``/isoplan/trial`` start/end markers,
-written with the ``mcap`` package from CDR records built with numpy. Then prints:
+written with the ``mcap`` package from CDR records built with numpy (``rosio.pose_stamped_records``). Then prints:
 
 - read + segment by the trial markers (``ReplayBackend.open``), target < 60 s;
 - read + automatic segmentation by standstills of the same recording without markers;
@@ -65,30 +65,15 @@ def _trial_count(n: int) -> int:
     return int((n / RATE - TRIAL_S) // CYCLE_S) + 1
 
 
-def _cdr_records(t_ns: np.ndarray, x: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """(n, 84) uint8: PoseStamped CDR with frame_id "facility", checked against rosbags."""
-    n = t_ns.size
-    rec = np.zeros((n, 84), np.uint8)
-    rec[:, 1] = 1  # CDR little endian
-    rec[:, 4:8] = (t_ns // 1_000_000_000).astype("<i4")[:, None].view(np.uint8)
-    rec[:, 8:12] = (t_ns % 1_000_000_000).astype("<u4")[:, None].view(np.uint8)
-    rec[:, 12:16] = np.array([len(FRAME) + 1], "<u4").view(np.uint8)
-    rec[:, 16:24] = np.frombuffer(FRAME.encode(), np.uint8)
-    half = np.radians(theta) / 2
-    fields = np.column_stack([x, np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.sin(half), np.cos(half)])  # fmt: skip
-    rec[:, 28:84] = fields.astype("<f8").view(np.uint8).reshape(n, 56)
-    expected = rosio.serialize(rosio.pose_stamped(int(t_ns[1]), x[1], 0.0, theta[1], FRAME))
-    assert bytes(rec[1]) == expected, "hand-built CDR differs from rosbags' serialisation"
-    return rec
-
-
 def generate(path: Path, minutes: float, markers: bool) -> int:
     from mcap.writer import CompressionType, Writer
 
     n = int(minutes * 60 * RATE)
     t, x, theta = _trajectory(n)
     t_ns = T0_NS + np.arange(n, dtype=np.int64) * (1_000_000_000 // RATE)
-    cdr = _cdr_records(t_ns, x, theta)
+    zeros = np.zeros(n)
+    cdr = rosio.pose_stamped_records(t_ns, np.column_stack([zeros, x, zeros, theta]), FRAME)
+    size = cdr.shape[1]
     trials = _trial_count(n)
     marks: list[tuple[int, str]] = []
     for k in range(trials if markers else 0):
@@ -114,7 +99,7 @@ def generate(path: Path, minutes: float, markers: bool) -> int:
                 data = rosio.serialize(rosio.string_msg(marks[m][1]))
                 w.add_message(tr, log_time=marks[m][0], data=data, publish_time=marks[m][0])
                 m += 1
-            w.add_message(gt, log_time=stamps[i], data=raw[i * 84 : (i + 1) * 84], publish_time=stamps[i])  # fmt: skip
+            w.add_message(gt, log_time=stamps[i], data=raw[i * size : (i + 1) * size], publish_time=stamps[i])  # fmt: skip
         for stamp, text in marks[m:]:
             w.add_message(tr, log_time=stamp, data=rosio.serialize(rosio.string_msg(text)), publish_time=stamp)  # fmt: skip
         w.finish()

@@ -15,6 +15,7 @@ import json
 import math
 from collections.abc import Iterable
 from datetime import datetime
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -33,58 +34,6 @@ TOPICS: dict[str, str] = {
 FRAME = "facility"
 TRIAL_GAP_NS = 1_000_000_000
 """Gap left between consecutive trials on the bag's clock."""
-
-
-_ENCAPSULATION = b"\x00\x01\x00\x00"  # CDR little endian
-
-
-def _cdr_string(text: str, offset: int) -> tuple[bytes, int]:
-    """A CDR string (uint32 length with NUL, bytes, NUL) at body ``offset`` (4-aligned)."""
-    raw = text.encode() + b"\x00"
-    return len(raw).to_bytes(4, "little") + raw, offset + 4 + len(raw)
-
-
-def _pad(offset: int, align: int) -> bytes:
-    return b"\x00" * (-offset % align)
-
-
-def _fixed_messages(stamps: np.ndarray, middle: bytes, values: np.ndarray) -> list[bytes]:
-    """CDR messages of layout ``stamp.sec, stamp.nanosec, middle, float64 values``."""
-    n, k = values.shape
-    dtype = np.dtype([("sec", "<i4"), ("nsec", "<u4"), ("mid", f"V{len(middle)}"), ("val", "<f8", (k,))])  # fmt: skip
-    arr = np.zeros(n, dtype=dtype)
-    arr["sec"] = stamps // 1_000_000_000
-    arr["nsec"] = stamps % 1_000_000_000
-    arr["mid"] = np.frombuffer(middle, dtype=f"V{len(middle)}")[0]
-    arr["val"] = values
-    buf, size = arr.tobytes(), dtype.itemsize
-    return [_ENCAPSULATION + buf[i : i + size] for i in range(0, n * size, size)]
-
-
-def _pose_values(rows: np.ndarray) -> np.ndarray:
-    half = np.radians(rows[:, 3]) / 2.0
-    zeros = np.zeros(len(rows))
-    return np.column_stack([rows[:, 1], rows[:, 2], zeros, zeros, zeros, np.sin(half), np.cos(half)])  # fmt: skip
-
-
-def pose_stamped_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = FRAME) -> list[bytes]:
-    """``geometry_msgs/msg/PoseStamped`` CDR of rows ``t, x, y, theta_deg`` (vectorised;
-    byte-identical to ``rosio.serialize(rosio.pose_stamped(...))``)."""
-    frame, end = _cdr_string(frame_id, 8)
-    middle = frame + _pad(end, 8)
-    return _fixed_messages(stamps, middle, _pose_values(rows))
-
-
-def odometry_cdr(stamps: np.ndarray, rows: np.ndarray, frame_id: str = "odom", child: str = "base_link") -> list[bytes]:  # fmt: skip
-    """``nav_msgs/msg/Odometry`` CDR (zero twist and covariances), like ``rosio.odometry``."""
-    frame, end = _cdr_string(frame_id, 8)
-    middle = frame + _pad(end, 4)
-    end += len(_pad(end, 4))
-    child_b, end = _cdr_string(child, end)
-    middle += child_b + _pad(end, 8)
-    pose = _pose_values(rows)
-    values = np.hstack([pose, np.zeros((len(rows), 36 + 6 + 36))])
-    return _fixed_messages(stamps, middle, values)
 
 
 def bag_dir(store_path: str | Path) -> Path:
@@ -244,8 +193,12 @@ class RunBag:
 
     def _record(self, rec: TrialRecord, base: int) -> None:
         for topic, rows, encode in (
-            ("/isoplan/ground_truth", rec.ground_truth, pose_stamped_cdr),
-            ("/isoplan/odom", rec.odometry, odometry_cdr),
+            (
+                "/isoplan/ground_truth",
+                rec.ground_truth,
+                partial(rosio.pose_stamped_cdr, frame_id=FRAME),
+            ),
+            ("/isoplan/odom", rec.odometry, rosio.odometry_cdr),
         ):
             if rows is None or not len(rows):
                 continue

@@ -112,7 +112,7 @@ def test_a_cut_bag_is_readable_up_to_its_last_flushed_trial(tmp_path: Path) -> N
 
 def test_vectorised_cdr_matches_rosbags_byte_for_byte() -> None:
     from isoplan.backends import rosio
-    from isoplan.runner.bag import odometry_cdr, pose_stamped_cdr
+    from isoplan.backends.rosio import odometry_cdr, pose_stamped_cdr
 
     rows = np.array([[0.0, 1.25, -2.5, 37.0], [1.5, -0.1, 0.2, -179.0]])
     stamps = np.array([1_797_000_000_123_456_789, 5], dtype=np.int64)
