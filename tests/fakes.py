@@ -94,6 +94,40 @@ def small_plan(tmp_path: Path, trials: int = 3, name: str = "plan.yaml", **chang
     return path
 
 
+def free_endpoint(scheme: str = "tcp", host: str = "127.0.0.1") -> str:
+    """A Zenoh endpoint on a port of 127.0.0.1 that is free right now."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"{scheme}/{host}:{s.getsockname()[1]}"
+
+
+def make_factory(target: str, script: dict | None = None, **settings: Any) -> Any:
+    """A runner ``BackendFactory`` for a fake backend (``fakes:Class``) with its script."""
+    from isoplan.runner.execute import BackendFactory
+
+    return BackendFactory(target, BackendOptions(plan=None, settings={"script": script or {}, **settings}))  # fmt: skip
+
+
+def run_fake(tmp_path: Path, trials: list[Trial], factory: Any, settings: Any = None, **kw: Any) -> tuple[Any, str, Any, list]:  # fmt: skip
+    """Run ``trials`` through ``run_schedule`` into a fresh store; returns (store, run id,
+    summary, the (trial, record) pairs the evaluator saw)."""
+    from isoplan.runner.execute import RunSettings, run_schedule
+    from isoplan.runner.store import Store
+
+    store = Store(tmp_path / "s.db")
+    rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
+    seen: list = []
+
+    def evaluator(pairs: Any) -> list:
+        seen.extend(pairs)
+        return []
+
+    summary = run_schedule(store, rid, factory, settings or RunSettings(), evaluator=kw.pop("evaluator", evaluator), **kw)  # fmt: skip
+    return store, rid, summary, seen
+
+
 def fake_record(trial: Trial) -> TrialRecord:
     """A deterministic observation of ``trial``: a noisy straight run to the last goal."""
     rng = np.random.default_rng(trial.seed)

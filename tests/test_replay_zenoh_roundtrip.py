@@ -4,10 +4,8 @@ from its run bag to the same outcomes, ground truth and metrics."""
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,20 +19,6 @@ PLANS = Path(__file__).resolve().parents[1] / "plans"
 SMALL_POSE = (
     "tests:\n  pose:\n    trials: 2\n    configurations:\n      - {path: straight, load: none}\n"
 )
-
-
-@pytest.fixture
-def router() -> Iterator[str]:
-    pytest.importorskip("zenoh")
-    pytest.importorskip("pydrake")
-    from isoplan.backends.zenoh.link import LinkSettings, open_session
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
-    yield endpoint
-    session.close()
 
 
 def _run(plan: Path, store: Path, *extra: str) -> str:

@@ -8,8 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import fake_record, make_schedule, make_trial
-from isoplan.backends.base import BackendOptions
+from fakes import fake_record, make_factory, make_schedule, make_trial, run_fake
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
 from isoplan.runner.outcomes import ELIGIBLE
 from isoplan.runner.prompts import TerminalConfirmer
@@ -19,23 +18,14 @@ FAKE = "fakes:FakeBackend"
 
 
 def _factory(script: dict | None = None, target: str = FAKE, **settings) -> BackendFactory:
-    return BackendFactory(target, BackendOptions(plan=None, settings={"script": script or {}, **settings}))  # fmt: skip
+    return make_factory(target, script, **settings)
 
 
 DEFAULT = RunSettings()
 
 
 def _run(tmp_path: Path, trials, factory, settings=DEFAULT, **kw):
-    store = Store(tmp_path / "s.db")
-    rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
-    seen: list = []
-
-    def evaluator(pairs):
-        seen.extend(pairs)
-        return []
-
-    summary = run_schedule(store, rid, factory, settings, evaluator=kw.pop("evaluator", evaluator), **kw)  # fmt: skip
-    return store, rid, summary, seen
+    return run_fake(tmp_path, trials, factory, settings, **kw)
 
 
 def _outcomes(store: Store, rid: str) -> list[tuple[str | None, int]]:

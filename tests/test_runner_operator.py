@@ -13,12 +13,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import fake_record, make_schedule, make_trial, small_plan
-from isoplan.backends.base import BackendOptions
+from fakes import fake_record, make_factory, make_schedule, make_trial, run_fake, small_plan
 from isoplan.runner.cli import main
-from isoplan.runner.execute import BackendFactory, RunSettings, run_schedule
+from isoplan.runner.execute import BackendFactory, RunSettings
 from isoplan.runner.prompts import TerminalConfirmer, auto_asker
-from isoplan.runner.store import Store
 from isoplan.spec.errors import UsageError
 
 ROBOT = "fakes:FakeOperatorBackend"
@@ -26,23 +24,14 @@ STEP = ("place the robot at P0",)
 
 
 def _factory(script: dict | None = None, target: str = ROBOT, **settings) -> BackendFactory:
-    return BackendFactory(target, BackendOptions(plan=None, settings={"script": script or {}, **settings}))  # fmt: skip
+    return make_factory(target, script, **settings)
 
 
 DEFAULT = RunSettings()
 
 
 def _run(tmp_path: Path, trials, factory, settings=DEFAULT, **kw):
-    store = Store(tmp_path / "s.db")
-    rid = store.create_run(trials=trials, plan_text="", plan_json="{}", plan_hash="h", backend="fake")  # fmt: skip
-    seen: list = []
-
-    def evaluator(pairs):
-        seen.extend(pairs)
-        return []
-
-    summary = run_schedule(store, rid, factory, settings, evaluator=evaluator, **kw)
-    return store, rid, summary, seen
+    return run_fake(tmp_path, trials, factory, settings, **kw)
 
 
 def _terminal(answers: list[str]) -> tuple[TerminalConfirmer, list[str], list[str]]:

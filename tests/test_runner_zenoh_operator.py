@@ -9,13 +9,13 @@ import pytest
 from isoplan.backends.base import BackendOptions
 from isoplan.runner.execute import BackendFactory, RunSettings, run_schedule
 from isoplan.runner.store import Store
-from test_zenoh_backend import _Misplaced, profile, router, serve  # noqa: F401 - the fixture
+from test_zenoh_backend import _Misplaced, profile, serve
 from test_zenoh_emulator import pose_trial
 
 pytestmark = pytest.mark.zenoh
 
 
-def test_a_zenoh_operator_request_is_recorded_by_the_runner(router: str, tmp_path: Path) -> None:  # noqa: F811
+def test_a_zenoh_operator_request_is_recorded_by_the_runner(router: str, tmp_path: Path) -> None:
     prof = profile("ros2dds").model_copy(update={"return_mode": "operator"})
     factory = BackendFactory(
         "isoplan.backends.zenoh:ZenohBackend",

@@ -4,13 +4,12 @@ server (with the tests' kinematic robot) and the backend, in both key convention
 from __future__ import annotations
 
 import json
-import socket
 import time
-from collections.abc import Iterator
 from dataclasses import replace
 
 import numpy as np
 import pytest
+from fakes import free_endpoint
 from isoplan.backends.base import BackendOptions
 from isoplan.backends.zenoh import ZenohBackend
 from isoplan.backends.zenoh.keys import FAULT_CHANNEL, KeyScheme
@@ -30,20 +29,6 @@ def assert_attained(attained: np.ndarray, command: tuple, metres: float = 0.01) 
     noise 0.5 mm) and 0.2 deg (mocap noise 0.05 deg averaged over 0.5 s)."""
     assert attained[:2] == pytest.approx(command[:2], abs=metres)
     assert attained[2] == pytest.approx(command[2], abs=0.2)
-
-
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
-
-
-@pytest.fixture(scope="module")
-def router() -> Iterator[str]:
-    endpoint = free_endpoint()
-    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
-    yield endpoint
-    session.close()
 
 
 def profile(convention: str, **kw: object) -> LabProfile:

@@ -5,12 +5,12 @@ from __future__ import annotations
 
 import json
 import shutil
-import socket
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
+from fakes import free_endpoint
 from isoplan.backends.zenoh.link import LinkSettings, open_session
 from isoplan.spec.errors import BackendUnavailable
 
@@ -34,10 +34,7 @@ def _certificates(tmp: Path) -> None:
 def test_tls_and_password_reach_the_zenoh_configuration(tmp_path: Path) -> None:
     _certificates(tmp_path)
     (tmp_path / "users.txt").write_text("isoplan:secret\n")
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    endpoint = f"tls/localhost:{port}"
+    endpoint = free_endpoint("tls", "localhost")
     router_link = LinkSettings.from_settings(
         {
             "listen": endpoint,
@@ -78,8 +75,6 @@ def test_tls_and_password_reach_the_zenoh_configuration(tmp_path: Path) -> None:
 
 
 def test_nobody_at_the_endpoint_is_backend_unavailable() -> None:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    endpoint = free_endpoint()
     with pytest.raises(BackendUnavailable, match=f"cannot open Zenoh session client \\(connect {endpoint}\\)"):  # fmt: skip
         open_session(LinkSettings.from_settings({"connect": endpoint, "open_timeout": 0.3}))

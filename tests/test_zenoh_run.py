@@ -6,15 +6,14 @@ within the simulator's expected ranges: those of the drake backend on the same p
 from __future__ import annotations
 
 import os
-import socket
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
-from isoplan.backends.zenoh.link import LinkSettings, open_session
+from fakes import free_endpoint
+from isoplan.backends.zenoh.link import LinkSettings
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.drake, pytest.mark.slow]
 PLANS = Path(__file__).resolve().parent.parent / "plans"
@@ -27,16 +26,6 @@ SMALL = {
     "    lateral: centre\n    loads: none\n    trials: 2\n",
     "narrow_passage": "tests:\n  narrow_passage:\n    clearances: [50 mm]\n    trials: 1\n",
 }
-
-
-@pytest.fixture(scope="module")
-def router() -> Iterator[str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
-    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
-    yield endpoint
-    session.close()
 
 
 def small_plan(tmp_path: Path, clause: str) -> Path:
@@ -201,9 +190,7 @@ def test_pose_plan_on_a_robot_known_only_by_its_lab_profile(tmp_path: Path) -> N
     profile.write_text(
         "namespace: courier\ntopics: {ground_truth: vrpn_mocap/courier_x/pose, map: null}\n"
     )
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        endpoint = f"tcp/127.0.0.1:{s.getsockname()[1]}"
+    endpoint = free_endpoint()
     first = compile_plan(load_plan(str(plan))).trials[0]
     robot = SimRobotServer(
         LinkSettings(connect=(), listen=(endpoint,), mode="peer"),

@@ -1,0 +1,20 @@
+"""Fixtures shared by the test modules (helpers that are plain functions live in fakes.py)."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from fakes import free_endpoint
+
+
+@pytest.fixture(scope="module")
+def router() -> Iterator[str]:
+    """A Python Zenoh session in router mode on a free 127.0.0.1 port (no scouting)."""
+    pytest.importorskip("zenoh")
+    from isoplan.backends.zenoh.link import LinkSettings, open_session
+
+    endpoint = free_endpoint()
+    session = open_session(LinkSettings(connect=(), listen=(endpoint,), mode="router"))
+    yield endpoint
+    session.close()
