@@ -72,6 +72,13 @@ class Backend(ABC):
     """True when a person performs the set-up steps (prompted); False for simulators."""
 
     def __init__(self, options: BackendOptions) -> None:
+        """Take and check the configuration; connect to nothing, read no large file.
+
+        Subclasses raise here (``UsageError``, ``PlanError``, ``BackendUnavailable``) for
+        settings that cannot work, e.g. an unknown profile or a missing log: the runner
+        builds the backend once before it records the run, so such errors leave nothing in
+        the store. Connecting and reading belong in :meth:`open`.
+        """
         self.options = options
 
     def open(self) -> None:  # noqa: B027 - optional hook

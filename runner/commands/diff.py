@@ -7,11 +7,8 @@ malformed threshold). RUN is a run id in the store or a path to a report.json.
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import click
 from isoplan.runner.store import DEFAULT_STORE
-from isoplan.spec.errors import UsageError
 
 
 @click.command(name="diff")
@@ -38,6 +35,7 @@ def command(
     """Compare RUN_B against the baseline RUN_A (run ids, 'last', or report.json files)."""
     from isoplan.runner.diff.compare import diff_reports, parse_cli_thresholds
     from isoplan.runner.diff.render import render_html, render_json, render_terminal
+    from isoplan.runner.output import write_output
     from isoplan.runner.report.assemble import load_report
 
     cli = parse_cli_thresholds(thresholds)
@@ -45,9 +43,6 @@ def command(
     b = load_report(run_b, store_path)
     diff = diff_reports(a, b, thresholds=cli, alpha=alpha, method=method)  # type: ignore[arg-type]
     if html_path:
-        try:
-            Path(html_path).write_text(render_html(diff), encoding="utf-8")
-        except OSError as exc:
-            raise UsageError(f"cannot write {html_path}: {exc.strerror or exc}") from exc
+        write_output(html_path, render_html(diff))
     click.echo(render_json(diff) if as_json else render_terminal(diff, all_rows=all_rows), nl=False)
     return 1 if diff.regressions else 0

@@ -190,7 +190,7 @@ def command(
     trials = tuple(prepared.schedule.trials)
     _check_backend(cls, trials, jobs, yes)
     plan = prepared.plan
-    cls(BackendOptions(plan=plan, settings=settings_map))  # bad settings fail before any write
+    cls(BackendOptions(plan=plan, settings=settings_map))  # checks settings (Backend.__init__)
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
