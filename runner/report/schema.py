@@ -13,6 +13,7 @@ from typing import Any
 
 from isoplan.runner.report.data import SCHEMA_ID, SCHEMA_VERSION
 from isoplan.spec.errors import StoreError
+from isoplan.spec.trial import CLAUSE_NUMBERS
 
 _NUM = {"type": ["number", "null"]}
 _STR = {"type": "string"}
@@ -62,16 +63,7 @@ _SECTION = {
     "type": "object",
     "required": ["clause", "number", "title", "configurations", "metrics", "trials", "figures"],
     "properties": {
-        "clause": {
-            "enum": [
-                "pose",
-                "obstacle_detection",
-                "obstacle_avoidance",
-                "path_deviation",
-                "narrow_passage",
-                "mapping",
-            ]
-        },
+        "clause": {"enum": list(CLAUSE_NUMBERS)},
         "number": _STR,
         "title": _STR,
         "length_units": {"type": "array", "items": {"type": "number"}},
