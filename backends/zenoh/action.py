@@ -122,6 +122,37 @@ def typestore(distro: str = "jazzy") -> Any:
     return store
 
 
+@functools.cache
+def _hash_view(flavour: str) -> Any:
+    """The fields of ``typestore(flavour)`` as rosidl describes them for the type hash: a
+    ``.msg`` ``char`` is an IDL ``uint8`` there (rosbags hashes it as ``char``, which changes
+    every service hash: ``service_msgs/ServiceEventInfo.client_gid`` is a ``char[16]``)."""
+    from types import SimpleNamespace
+
+    def uint8(desc: Any) -> Any:
+        if desc == ("char", 0):
+            return ("uint8", 0)
+        return tuple(uint8(v) for v in desc) if isinstance(desc, tuple) else desc
+
+    store = typestore(flavour)
+    return SimpleNamespace(
+        fielddefs={
+            name: (consts, [(f, uint8(d)) for f, d in fields])
+            for name, (consts, fields) in store.fielddefs.items()
+        }
+    )
+
+
+@functools.lru_cache(maxsize=256)
+def rihs01(msgtype: str, distro: str = "jazzy") -> str:
+    """The RIHS01 type hash (REP 2011) of a message or service type of ``distro``, as
+    rmw_zenoh puts it in its keys: rosbags' algorithm over rosidl's type description.
+    Checked against published hashes in tests/test_zenoh_keys.py."""
+    from rosbags.typesys.store import Typestore
+
+    return str(Typestore.hash_rihs01(_hash_view(result_flavour(distro)), msgtype))
+
+
 def _srv_names(tree: Any) -> Any:
     """rosbags files every parsed type under ``pkg/msg/`` (``action_msgs/srv/CancelGoal``
     becomes ``action_msgs/srv/msg/CancelGoal``); give services back their own name, which

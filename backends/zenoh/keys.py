@@ -63,9 +63,9 @@ def type_hash(msgtype: str, distro: str) -> str:
     """The type-hash key segment rmw_zenoh uses for ``msgtype`` on ``distro``."""
     if distro.lower() == "humble":
         return HUMBLE_HASH
-    from .action import typestore
+    from .action import rihs01
 
-    return str(typestore("jazzy").hash_rihs01(msgtype))
+    return rihs01(msgtype, distro)
 
 
 def encode_attachment(sequence: int, source_ns: int, gid: bytes) -> bytes:
