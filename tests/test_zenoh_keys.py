@@ -36,6 +36,48 @@ def test_rmw_zenoh_keys_carry_domain_type_and_hash() -> None:
     assert humble.publish_key("odom", "nav_msgs/msg/Odometry").endswith("/" + HUMBLE_HASH)
 
 
+PUBLISHED_HASHES = {
+    # rmw_zenoh's docs/design.md (key expressions of demo_nodes_cpp)
+    "std_msgs/msg/String": "df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18",
+    # published by other rmw_zenoh clients' key tests (Jazzy)
+    POSE: "10f3786d7d40fd2b54367835614bff85d4ad3b5dab62bf8bca0cc232d73b4cd8",
+    "action_msgs/msg/GoalStatusArray": "6c1684b00f177d37438febe6e709fc4e2b0d4248dca4854946f9ed8b30cda83e",
+    "action_msgs/srv/CancelGoal": "573d8b0a534451d7bc2ac8c5ffde8ac14b8593b7001175d0cd6516dcbeb8689a",
+}  # fmt: skip
+PUBLISHED_ELSEWHERE = {
+    # rmw_zenoh's docs/design.md: the add_two_ints service
+    "example_interfaces/srv/AddTwoInts": "e118de6bf5eeb66a2491b5bda11202e7b68f198d6f67922cf30364858239c81a",
+    # example_interfaces/action/Fibonacci on Jazzy, as other rmw_zenoh clients' tests list them
+    "example_interfaces/action/Fibonacci_SendGoal": "d1a57fb2a4afe8c21e34fb10db206f16ce6729b28531141472df92277c55b557",
+    "example_interfaces/action/Fibonacci_GetResult": "1b0de0d5d29dc955d92f546706568428632771db13ec84c15ec1c1a59f424a57",
+    "example_interfaces/action/Fibonacci_FeedbackMessage": "c1de71afd52e49a89c53d8262366884185bc0a02f78ce051c4e46b0a7fe59bb2",
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("msgtype", "published"), sorted(PUBLISHED_HASHES.items()))
+def test_type_hashes_are_the_published_ones(msgtype: str, published: str) -> None:
+    """isoplan's rmw_zenoh hashes (messages and services) against published values."""
+    from isoplan.backends.zenoh.keys import type_hash
+
+    assert type_hash(msgtype, "jazzy") == f"RIHS01_{published}"
+
+
+def test_navigators_service_hashes_match_a_second_implementation() -> None:
+    """No published NavigateToPose hashes: a second RIHS01 implementation
+    (tests/nav2_twin_types.py, checked here on the published service and action hashes)
+    gives the navigators' service and topic hashes isoplan and sim-robot advertise."""
+    import nav2_twin_types as twin
+    from isoplan.backends.zenoh.keys import type_hash
+
+    store = twin.typestore("jazzy")
+    for msgtype, published in {**PUBLISHED_HASHES, **PUBLISHED_ELSEWHERE}.items():
+        assert twin.rihs01(store, msgtype) == f"RIHS01_{published}", msgtype
+    for part in ("SendGoal", "GetResult", "FeedbackMessage"):
+        msgtype = f"nav2_msgs/action/NavigateToPose_{part}"
+        assert type_hash(msgtype, "jazzy") == twin.rihs01(store, msgtype), msgtype
+    assert type_hash("nav2_msgs/action/NavigateToPose_SendGoal", "humble") == HUMBLE_HASH
+
+
 def test_dds_type_name_rejects_garbage() -> None:
     assert dds_type_name("nav_msgs/msg/Odometry") == "nav_msgs::msg::dds_::Odometry_"
     with pytest.raises(ValueError):

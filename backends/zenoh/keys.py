@@ -203,9 +203,9 @@ class KeyScheme:
 
         ``any_hash``: any type hash (subscriptions). ``query``: the key expression a
         client queries a service part on; in the rmw_zenoh convention any type name and
-        hash (``*/*``): releases differ in both (``..._SendGoal_`` or, earlier,
-        ``..._SendGoal_Request_``; service hashes as rosbags computes them differ from
-        rmw_zenoh's) and the action's name alone identifies the server.
+        hash (``*/*``): releases differ in the type name (``..._SendGoal_`` or, earlier,
+        ``..._SendGoal_Request_``) and a robot built from other interface versions in the
+        hash, while the action's name alone identifies the server.
         """
         from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
 
