@@ -187,17 +187,9 @@ def capture_radius(trial: Trial) -> float:
 
 
 def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
-    """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3);
-    :func:`attained_poses_explained` without the reasons."""
-    return attained_poses_explained(ground_truth, trial)[0]
-
-
-def attained_poses_explained(
-    ground_truth: np.ndarray, trial: Trial
-) -> tuple[np.ndarray, list[str | None]]:
     """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3),
-    and per goal the reason its row is NaN (None where a pose was found or the goal is not
-    measured), so that no missing attained pose goes unexplained.
+    NaN where none is found (``isoplan.spec.accounting.attained_gap`` says why: the results
+    and ``isoplan trial`` show it).
 
     A standstill needs every point of the footprint slow: :func:`standstill_intervals` with
     ``radius`` = half the footprint's diagonal (a turn on the spot is motion). Standstills
@@ -213,13 +205,8 @@ def attained_poses_explained(
     gt = _check_ground_truth(ground_truth)
     goals = np.asarray(trial.command_poses, dtype=float).reshape(-1, 3)
     out = np.full((goals.shape[0], 3), np.nan)
-    reasons: list[str | None] = [None] * goals.shape[0]
-    if goals.shape[0] == 0:
-        return out, reasons
-    if gt.shape[0] == 0:
-        for i in range(goals.shape[0]):
-            reasons[i] = "no ground truth recorded" if trial.measured[i] else None
-        return out, reasons
+    if goals.shape[0] == 0 or gt.shape[0] == 0:
+        return out
     speed, hold, average = standstill_parameters(trial)
     intervals = standstill_intervals(gt, speed, hold, radius=turn_radius(trial))
     t, xy = gt[:, 0], gt[:, 1:3]
@@ -234,13 +221,6 @@ def attained_poses_explained(
         near = np.hypot(*(centres[cursor:] - goal[:2]).T) <= radius
         near &= intervals[cursor:, 0] >= left_at
         if not near.any():
-            if trial.measured[i]:
-                reasons[i] = (
-                    f"goal {i}: no standstill of {hold:g} s (position and heading at rest, "
-                    f"below {speed:g} m/s at {turn_radius(trial):.3f} m from the reference "
-                    f"point) within {radius:g} m of the goal"
-                    + ("" if np.isfinite(left_at) else "; the robot never left its start")
-                )
             continue
         k = cursor + int(np.argmax(near))
         cursor = k + 1
@@ -249,12 +229,8 @@ def attained_poses_explained(
         start = intervals[k, 0] + hold
         sel = (t >= start - TIME_EPS) & (t <= start + average + TIME_EPS)
         if not sel.any():
-            reasons[i] = (
-                f"goal {i}: the record ends before the averaging time after the standstill "
-                f"at t = {intervals[k, 0]:.3f} s"
-            )
             continue
         z = recast_deg(gt[sel, 3] - goal[2])
         out[i, :2] = xy[sel].mean(axis=0)
         out[i, 2] = recast_deg(goal[2] + z.mean())
-    return out, reasons
+    return out

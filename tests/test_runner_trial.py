@@ -63,7 +63,7 @@ def test_trial_shows_outcome_attempts_record_poses_conditions_events(fake_run, c
     code, out, _ = run_cli(capsys, "trial", rid, ids[1], "--store", str(store))
     out = " ".join(line.strip() for line in out.splitlines())  # undo the wrapping
     assert "outcome: failed_by_robot (robot reported: localisation lost), 1 attempt" in out
-    assert "attained: none (the robot never came to rest there)" in out
+    assert "attained: none (no ground truth was recorded)" in out  # the results' reason
     assert "s aborted_by_robot: robot reported: localisation lost" in out
 
 

@@ -15,6 +15,7 @@ from isoplan.backends.zenoh import ZenohBackend
 from isoplan.backends.zenoh.keys import FAULT_CHANNEL, KeyScheme
 from isoplan.backends.zenoh.link import LinkSettings, open_session
 from isoplan.backends.zenoh.simrobot import SimRobotServer, SimSettings
+from isoplan.spec.accounting import attained_gap
 from isoplan.spec.errors import BackendProtocolError, TrialAborted
 from isoplan.spec.lab_profile import LabProfile, Timeouts
 from isoplan.spec.trial import Solid, Trial
@@ -80,9 +81,11 @@ def test_obstacle_detection_trial_stops_in_front_of_the_object(router: str) -> N
         server.stop()
     assert record.termination == "stopped"
     kinds = [e.kind for e in record.events]
-    assert kinds == ["stopped", "robot_stopped", "no_attained_pose"], record.events
+    assert kinds == ["stopped", "robot_stopped"], record.events
     assert record.events[1].detail == "nav2_msgs/action/NavigateToPose goal canceled"
-    assert "no standstill" in record.events[2].detail  # why the goal has no attained pose
+    # why the goal has no attained pose: one source, the accounting's (results, isoplan trial)
+    assert np.isnan(record.attained[0]).all()
+    assert attained_gap(trial, record, 0).startswith("the robot came to rest only away from the goal")  # fmt: skip
     front = record.ground_truth[-1, 1] + trial.footprint[0] / 2
     assert front == pytest.approx(1.5 - 0.035 - CLEARANCE, abs=0.02)
 

@@ -267,6 +267,7 @@ def test_all_six_clauses_through_nav2s_actions(
     NavigateThroughPoses: every trial ends as in the batch simulator, every measured goal
     has an attained pose matching it, every trial's start pose is in the report."""
     from isoplan.runner.report.assemble import load_report
+    from isoplan.spec.accounting import attained_gap
 
     plan = tmp_path / "six.yaml"
     plan.write_text(f"extends: {PLANS / 'full.yaml'}\nname: zenoh CI six clauses\n{SIX}")
@@ -294,8 +295,8 @@ def test_all_six_clauses_through_nav2s_actions(
         measured = ~np.isnan(ref.attained[:, 0])
         assert (~np.isnan(rec.attained[:, 0]) == measured).all(), row.clause
         assert rec.attained[measured, :2] == pytest.approx(ref.attained[measured, :2], abs=0.03)
-        missing = [e for e in rec.events if e.kind == "no_attained_pose"]
-        assert len(missing) == int((np.array(row.trial().measured) & ~measured).sum())
+        for goal in np.flatnonzero(np.array(row.trial().measured) & ~measured):
+            assert attained_gap(row.trial(), rec, int(goal))  # every missing pose has its reason
     report = load_report("last", tmp_path / "zenoh.db")
     starts = [f for f in report.findings if f.rule == "4-start-pose"]
     assert sorted(f.trial_id for f in starts) == sorted(row.trial_id for row, _ in got)

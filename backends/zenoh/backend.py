@@ -848,7 +848,7 @@ class _TrialRun:
     # record --------------------------------------------------------------------------
 
     def _record(self, termination: str) -> TrialRecord:
-        from isoplan.spec.standstill import attained_poses_explained
+        from isoplan.spec.standstill import attained_poses
 
         b, trial = self.b, self.trial
         gt_stamps, gt_rows = b.ground_truth.since(self.t0_ns)
@@ -894,16 +894,11 @@ class _TrialRun:
             Event((stamp - self.t0_ns) / 1e9, kind, detail)
             for stamp, kind, detail in b.observer.since(self.t0_ns)
         ]
-        attained, reasons = attained_poses_explained(ground_truth, trial)
+        attained = attained_poses(ground_truth, trial)
         events = [Event(0.0, "operator", text) for text in self.pre_events]
         if self.start_finding is not None:
             events.append(Event(0.0, "start_outside_tolerance", self.start_finding))
-        ends = [
-            Event(duration_of(ground_truth), "no_attained_pose", reason)
-            for reason in reasons
-            if reason is not None
-        ]
-        events += sorted(self.events + observed + ends, key=lambda e: e.t)
+        events += sorted(self.events + observed, key=lambda e: e.t)
         duration = float(t[-1]) if t.size else 0.0
         return TrialRecord(
             trial_id=trial.trial_id,

@@ -54,7 +54,10 @@ def _pose(p: Any) -> str:
 
 
 def trial_document(row: TrialRow, record: TrialRecord | None, attempts: list[dict[str, Any]]) -> dict[str, Any]:  # fmt: skip
-    """Everything ``trial`` shows, as JSON-ready data (SI: m, deg, s)."""
+    """Everything ``trial`` shows, as JSON-ready data (SI: m, deg, s); a measured goal
+    without an attained pose carries why (``no_attained_pose``, as in the results)."""
+    from isoplan.spec.accounting import attained_gap
+
     t = row.trial()
     doc: dict[str, Any] = {
         "trial_id": t.trial_id,
@@ -94,6 +97,9 @@ def trial_document(row: TrialRow, record: TrialRecord | None, attempts: list[dic
                 else None,  # fmt: skip
                 "orientation_error": float((got[2] - cmd[2] + 180.0) % 360.0 - 180.0)
                 if ok
+                else None,  # fmt: skip
+                "no_attained_pose": attained_gap(t, record, i)
+                if not ok and i < len(t.measured) and t.measured[i]
                 else None,  # fmt: skip
             }
         )
@@ -154,7 +160,7 @@ def trial_lines(doc: dict[str, Any], run_id: str, width: int) -> list[str]:
                 f" {quantity(p['orientation_error'], 'deg')}"
             )
         elif p["measured"]:
-            line += " attained: none (the robot never came to rest there)"
+            line += f" attained: none ({p['no_attained_pose']})"
         text.append(line)
     conds = ", ".join(
         " ".join((*_CONDITIONS.get(k, (k, ""))[:1], f"{v:.4g}", _CONDITIONS.get(k, (k, ""))[1])).rstrip()
