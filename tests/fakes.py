@@ -33,6 +33,8 @@ import json
 import os
 import time
 from collections import defaultdict
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -124,6 +126,51 @@ def free_endpoint(scheme: str = "tcp", host: str = "127.0.0.1") -> str:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return f"{scheme}/{host}:{s.getsockname()[1]}"
+
+
+@contextmanager
+def serving(server: Any, backend: Any) -> Iterator[Any]:
+    """A started ``SimRobotServer`` and a ``ZenohBackend`` (opened here): yields the open
+    backend; closes it and stops the robot at the end, whatever happens."""
+    try:
+        with backend as be:
+            yield be
+    finally:
+        server.stop()
+
+
+@contextmanager
+def sim_robot_process(router: str, plan: Path, convention: str, speed: str) -> Iterator[Any]:
+    """``isoplan sim-robot`` for ``plan`` in its own process, until the block ends."""
+    import subprocess
+    import sys
+
+    sim = subprocess.Popen(
+        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+         "--plan", str(plan), "--convention", convention, "--speed", speed],
+        stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    try:
+        yield sim
+    finally:
+        sim.terminate()
+        sim.wait(timeout=10)
+
+
+def stored_count(store: Path) -> int:
+    """Trials with an outcome in a SQLite store, read-only (0 while it does not exist yet or
+    is being created): for tests that kill a run and look at what survived."""
+    import sqlite3
+
+    if not store.exists():
+        return 0
+    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
+    try:
+        return db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL").fetchone()[0]
+    except sqlite3.Error:
+        return 0
+    finally:
+        db.close()
 
 
 def make_factory(target: str, script: dict | None = None, **settings: Any) -> Any:

@@ -13,7 +13,6 @@ import random
 import re
 import shlex
 import signal
-import sqlite3
 import subprocess
 import sys
 import threading
@@ -24,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from fakes import fake_record, make_factory, make_schedule, make_trial, run_fake
+from fakes import fake_record, make_factory, make_schedule, make_trial, run_fake, stored_count
 from isoplan.runner.cli import main
 from isoplan.runner.execute import RunSettings
 from isoplan.runner.ray_executor import LOOPBACK_ENV, RayExecutor, import_ray
@@ -69,18 +68,6 @@ def _cli(capsys, *args: str) -> tuple[int, str, str]:
     code = main(list(args))
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def _stored(store: Path) -> int:
-    if not store.exists():
-        return 0
-    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
-    try:
-        return db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL").fetchone()[0]
-    except sqlite3.Error:
-        return 0
-    finally:
-        db.close()
 
 
 def _snapshot(store: Path) -> tuple[list, dict, list]:
@@ -133,7 +120,7 @@ def _driver_until(cmd: list[str], store: Path, target: int) -> subprocess.Popen:
     """Start a driver; return it once ``target`` trials are stored (it still running)."""
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
+    while stored_count(store) < target and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.002)
     assert proc.poll() is None, proc.communicate()
     return proc
@@ -148,12 +135,12 @@ def test_driver_killed_or_interrupted_mid_sweep_then_resumed_stores_every_trial_
     proc = _driver_until(cmd, store, random.Random(13).randrange(3, total // 2))
     os.kill(proc.pid, signal.SIGKILL)
     proc.communicate()
-    killed = _stored(store)
+    killed = stored_count(store)
     # resumed, then Ctrl-C: the trials in progress are stored, the rest of the batches not run
     proc = _driver_until(cmd + ["--resume", "last"], store, killed + 3)
     os.kill(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
-    interrupted = _stored(store)
+    interrupted = stored_count(store)
     rid = out.strip().splitlines()[-1].removeprefix("run: ")
     assert proc.returncode == 130, err
     assert "interrupted by SIGINT" in out, out

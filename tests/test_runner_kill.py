@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import fake_record, make_schedule
+from fakes import fake_record, make_schedule, stored_count
 from isoplan.runner.store import Store
 
 HERE = Path(__file__).resolve().parent
@@ -30,18 +30,6 @@ def _driver(store: Path, jobs: int = 1) -> subprocess.Popen:
     )  # fmt: skip
 
 
-def _stored(store: Path) -> int:
-    if not store.exists():
-        return 0
-    db = sqlite3.connect(f"file:{store}?mode=ro", uri=True, timeout=10)
-    try:
-        return db.execute("SELECT COUNT(*) FROM trials WHERE outcome IS NOT NULL").fetchone()[0]
-    except sqlite3.Error:
-        return 0
-    finally:
-        db.close()
-
-
 @pytest.mark.parametrize(("jobs", "kills"), [(1, 5), (2, 3)])
 def test_sigkill_then_resume_keeps_every_trial_exactly_once(
     tmp_path: Path, jobs: int, kills: int
@@ -53,14 +41,14 @@ def test_sigkill_then_resume_keeps_every_trial_exactly_once(
     for target in targets:
         proc = _driver(store, jobs)
         deadline = time.monotonic() + 20
-        while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
+        while stored_count(store) < target and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
         time.sleep(rng.uniform(0.0, 0.012))  # land anywhere in a trial or its commit
         if proc.poll() is None:
             os.kill(proc.pid, signal.SIGKILL)
             killed += 1
         proc.communicate()
-        progress.append(_stored(store))
+        progress.append(stored_count(store))
     final = _driver(store, jobs)
     out, err = final.communicate(timeout=60)
     assert final.returncode == 0, err
@@ -101,7 +89,7 @@ def test_cli_sigkill_and_resume_last(tmp_path: Path) -> None:
     for i, target in enumerate(sorted(rng.sample(range(5, N - 5), 2))):
         proc = subprocess.Popen(base + (["--resume", "last"] if i else []), cwd=HERE.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
         deadline = time.monotonic() + 20
-        while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
+        while stored_count(store) < target and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
         time.sleep(rng.uniform(0.0, 0.012))
         proc.kill()

@@ -9,7 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from fakes import free_endpoint
+from fakes import free_endpoint, serving
 from isoplan.backends.base import BackendOptions
 from isoplan.backends.zenoh import ZenohBackend
 from isoplan.backends.zenoh.keys import FAULT_CHANNEL, KeyScheme
@@ -51,12 +51,9 @@ def backend(endpoint: str, prof: LabProfile, **settings: object) -> ZenohBackend
 def test_pose_trial_through_a_router(router: str, convention: str) -> None:
     prof = profile(convention)
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-            again = be.execute(pose_trial("pose-2"), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
+        again = be.execute(pose_trial("pose-2"), deadline=30)
     assert record.termination == "goal_reached" == again.termination
     assert_attained(record.attained[0], (2.0, 0.0, 0.0))
     gt = record.ground_truth
@@ -74,11 +71,8 @@ def test_obstacle_detection_trial_stops_in_front_of_the_object(router: str) -> N
     o1 = Solid("O1", "obstacle", "cylinder", 1.5, 0.0, 0.0, 0.07, 0.07, 0.0, 0.4)
     trial = replace(pose_trial("od-1"), clause="obstacle_detection", objects=(o1,))
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     assert record.termination == "stopped"
     kinds = [e.kind for e in record.events]
     assert kinds == ["stopped", "robot_stopped"], record.events
@@ -99,11 +93,8 @@ def test_contact_with_an_obstacle_is_an_event(router: str) -> None:
     o2 = Solid("O2", "obstacle", "cylinder", 1.5, 0.0, 0.0, 0.2, 0.2, 0.0, 0.2)
     trial = replace(pose_trial("oa-1"), clause="obstacle_avoidance", objects=(o2,), time_limit=6.0)
     server = serve(router, prof, _Blind)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     # no "stopped" outside clause 6: the robot at rest could be replanning; the limit ends it
     assert record.termination == "time_limit"
     (contact,) = record.contacts()
@@ -121,11 +112,8 @@ def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
         pass_through_radius=0.3,
     )
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     assert record.termination == "goal_reached"
     reached = [e for e in record.events if e.kind == "goal_reached"]
     assert [e.detail for e in reached] == ["0", "1"]
@@ -145,11 +133,8 @@ class _Misplaced(KinematicRobot):
 def test_robot_is_driven_back_to_p0_before_the_trial(router: str) -> None:
     prof = profile("ros2dds")
     server = serve(router, prof, _Misplaced)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
     assert server.goals_received == 2  # P0, then P1
     assert record.ground_truth[0, 1] == pytest.approx(0.0, abs=0.05)
     assert_attained(record.attained[0], (2.0, 0.0, 0.0))
@@ -161,11 +146,8 @@ def test_a_start_outside_the_tolerance_after_the_operator_is_a_finding(router: s
     prof = profile("ros2dds").model_copy(update={"return_mode": "operator"})
     asked: list[str] = []
     server = serve(router, prof, _Misplaced)
-    try:
-        with backend(router, prof, prompt=lambda s: asked.append(s) or True) as be:
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof, prompt=lambda s: asked.append(s) or True)) as be:
+        record = be.execute(pose_trial(), deadline=30)
     assert len(asked) == 1 and "place the robot at P0" in asked[0]
     assert record.termination == "goal_reached"
     assert record.extras["start_pose"][:2] == pytest.approx([-0.4, 0.0], abs=0.01)
@@ -184,11 +166,8 @@ def test_a_start_within_nav2s_goal_tolerance_needs_no_return(router: str) -> Non
 
     prof = profile("rmw_zenoh")
     server = serve(router, prof, _NearlyThere)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
     assert server.goals_received == 1 and "start_finding" not in record.extras
     assert record.extras["start_pose"][:2] == pytest.approx([-0.2, 0.0], abs=0.01)
     assert record.extras["start_pose"][2] == pytest.approx(10.0, abs=0.3)  # one mocap sample
@@ -204,18 +183,15 @@ def _fault(endpoint: str, prof: LabProfile, fault: dict) -> None:
 def _run_with_fault(router: str, prof: LabProfile, fault: dict, exc: type) -> tuple:
     """Start a slow trial, inject the fault mid-trial, then run a clean trial."""
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            import threading
+    with serving(server, backend(router, prof)) as be:
+        import threading
 
-            timer = threading.Timer(0.4, _fault, (router, prof, fault))
-            timer.start()
-            with pytest.raises(exc) as info:
-                be.execute(pose_trial(speed=0.5, length=3.0), deadline=30)
-            timer.join()
-            after = be.execute(pose_trial("after"), deadline=30)
-    finally:
-        server.stop()
+        timer = threading.Timer(0.4, _fault, (router, prof, fault))
+        timer.start()
+        with pytest.raises(exc) as info:
+            be.execute(pose_trial(speed=0.5, length=3.0), deadline=30)
+        timer.join()
+        after = be.execute(pose_trial("after"), deadline=30)
     return info.value, after
 
 
@@ -296,13 +272,10 @@ def test_prepare_does_the_set_up_outside_the_deadline(router: str) -> None:
     ``execute`` then only runs the goals."""
     prof = profile("ros2dds")
     server = serve(router, prof, _Misplaced)
-    try:
-        with backend(router, prof) as be:
-            be.prepare(pose_trial())
-            assert server.goals_received == 1  # back to P0
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        be.prepare(pose_trial())
+        assert server.goals_received == 1  # back to P0
+        record = be.execute(pose_trial(), deadline=30)
     assert server.goals_received == 2 and server.trials_received == 1
     assert_attained(record.attained[0], (2.0, 0.0, 0.0))
 

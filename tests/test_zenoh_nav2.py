@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from fakes import serving
 from isoplan.backends.zenoh.action import (
     ERROR_GOAL_OCCUPIED,
     ERROR_UNKNOWN,
@@ -100,11 +101,8 @@ def test_pose_trial_through_navigate_to_pose(router: str, convention: str, distr
     prof = profile(convention, distro)
     server = serve(router, prof)
     trial = replace(pose_trial(), command_poses=((2.0, 0.0, 90.0),))
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     assert record.termination == "goal_reached" and record.extras["goal_mode"] == "action"
     assert_attained(record.attained[0], (2.0, 0.0, 90.0))
     assert server.stops_received == 0  # success: nothing to stop
@@ -139,11 +137,8 @@ def test_an_aborted_goal_is_the_robots_refusal_with_its_error(router: str) -> No
 def test_humble_aborts_carry_no_error_code(router: str) -> None:
     prof = profile("ros2dds", "humble")
     server = serve(router, prof, abort_every=1)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
     (event,) = [e for e in record.events if e.kind == "aborted_by_robot"]
     assert event.detail.endswith("NavigateToPose goal ABORTED by the robot")
 
@@ -153,11 +148,8 @@ def test_a_goal_inside_an_obstacle_is_aborted_goal_occupied(router: str) -> None
     box = Solid("O9", "obstacle", "box", 2.0, 0.0, 0.0, 0.4, 0.4, 0.0, 0.5)
     trial = replace(pose_trial(), objects=(box,))
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     assert record.termination == "aborted_by_robot"
     details = [e.detail for e in record.events if e.kind == "aborted_by_robot"]
     assert f"error_code {ERROR_GOAL_OCCUPIED}: goal in obstacle O9" in details[0]
@@ -169,13 +161,10 @@ def test_the_time_limit_cancels_the_goal_and_stops_the_robot(router: str) -> Non
     prof = profile("rmw_zenoh")
     server = serve(router, prof)
     trial = replace(pose_trial(speed=0.5, length=3.0), time_limit=1.5)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-            time.sleep(1.0)
-            x_after = be._pose_F()[1]
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
+        time.sleep(1.0)
+        x_after = be._pose_F()[1]
     assert record.termination == "time_limit"
     stopped = [e.detail for e in record.events if e.kind == "robot_stopped"]
     assert stopped == ["NavigateToPose goal canceled".join(["nav2_msgs/action/", ""]), "zero Twist on cmd_vel"]  # fmt: skip
@@ -297,12 +286,9 @@ def test_older_rmw_zenoh_attachments_are_detected_and_emitted(router: str, robot
     and answers in kind."""
     prof = profile("rmw_zenoh")
     server = serve(router, prof.model_copy(update={"attachment": robot}))
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-            style = be.attachment.emit
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
+        style = be.attachment.emit
     assert record.termination == "goal_reached" and style == robot
     assert record.extras["ground_truth_lost"] == 0
 
@@ -312,11 +298,8 @@ def test_a_wrong_ros_distro_is_named_as_the_likely_cause(router: str) -> None:
     'hash', nobody subscribes, and the error names ros_distro and the robot's hash."""
     server = serve(router, profile("rmw_zenoh", "jazzy"))
     prof = profile("rmw_zenoh", "humble", goal="topic")
-    try:
-        with backend(router, prof) as be, pytest.raises(TrialAborted) as info:
-            be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be, pytest.raises(TrialAborted) as info:
+        be.execute(pose_trial(), deadline=30)
     text = str(info.value)
     assert "ros_distro 'humble'" in text and "likely cause" in text
     assert "RIHS01_" in text  # the robot's own hash, heard on its topics
@@ -341,11 +324,8 @@ def test_topic_goals_read_the_navigators_status_too(router: str, convention: str
     prof = profile(convention, goal="topic")
     server = serve(router, prof, abort_every=1)
     began = time.monotonic()
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(pose_trial(), deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(pose_trial(), deadline=30)
     assert time.monotonic() - began < 10.0
     assert record.termination == "aborted_by_robot" and record.extras["goal_mode"] == "topic"
     (event,) = [e for e in record.events if e.kind == "aborted_by_robot"]
@@ -364,11 +344,8 @@ def test_topic_goals_complete_a_continuous_path(router: str) -> None:
         pass_through_radius=0.3,
     )
     server = serve(router, prof)
-    try:
-        with backend(router, prof) as be:
-            record = be.execute(trial, deadline=30)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        record = be.execute(trial, deadline=30)
     assert record.termination == "goal_reached", record.events
     assert_attained(record.attained[1], (1.5, 1.0, 90.0), 0.02)
 
@@ -381,12 +358,9 @@ def test_a_fault_mid_trial_cancels_the_goal_and_stops_the_robot(router: str) -> 
     prof = profile("rmw_zenoh")
     server = serve(router, prof)
     server.inject({"mocap_silence": 1.0, "on_goal": 1})  # as soon as the robot drives
-    try:
-        with backend(router, prof) as be:
-            with pytest.raises(TrialAborted, match="silent"):
-                be.execute(pose_trial(speed=0.5, length=10.0), deadline=60)
-            statuses = [g.status for g in server.nav._goals]
-            _wait_for(lambda: server.stops_received > 0)
-    finally:
-        server.stop()
+    with serving(server, backend(router, prof)) as be:
+        with pytest.raises(TrialAborted, match="silent"):
+            be.execute(pose_trial(speed=0.5, length=10.0), deadline=60)
+        statuses = [g.status for g in server.nav._goals]
+        _wait_for(lambda: server.stops_received > 0)
     assert statuses[-1] == CANCELED and server.stops_received == 1

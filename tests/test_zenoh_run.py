@@ -5,7 +5,6 @@ within the simulator's expected ranges: those of the drake backend on the same p
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -13,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import free_endpoint
+from fakes import free_endpoint, sim_robot_process
 from isoplan.backends.zenoh.link import LinkSettings
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.drake, pytest.mark.slow]
@@ -73,18 +72,9 @@ def test_plan_on_the_simulated_robot_over_zenoh(
     plan = small_plan(tmp_path, clause)
     assert run(plan, tmp_path / "drake.db") == 0
     expected = records(tmp_path / "drake.db")
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-         "--plan", str(plan), "--convention", convention, "--speed", SPEED],
-        stderr=subprocess.DEVNULL,
-        env={**os.environ},
-    )  # fmt: skip
-    try:
+    with sim_robot_process(router, plan, convention, SPEED):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
                    "-o", f"convention={convention}", "--retries", "0")  # fmt: skip
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
     assert code == 0
     got = records(tmp_path / "zenoh.db")
     assert [row.outcome for row, _ in got] == ["completed"] * len(expected)
@@ -274,17 +264,9 @@ def test_all_six_clauses_through_nav2s_actions(
     batch = run(plan, tmp_path / "drake.db")
     assert batch in (0, 3)  # 3: one trial per clause leaves some results not computed
     expected = records(tmp_path / "drake.db")
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-         "--plan", str(plan), "--convention", convention, "--speed", SPEED],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    try:
+    with sim_robot_process(router, plan, convention, SPEED):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
                    "-o", f"convention={convention}", "--retries", "0")  # fmt: skip
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
     assert code == batch  # the same results computed as in the batch simulator
     got = records(tmp_path / "zenoh.db")
     assert [row.clause for row, _ in got] == [row.clause for row, _ in expected]
