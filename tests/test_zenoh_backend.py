@@ -101,16 +101,21 @@ def test_contact_with_an_obstacle_is_an_event(router: str) -> None:
     assert contact.detail == "O2" and 0.5 < contact.t < record.duration
 
 
-def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
-    prof = profile("ros2dds")
-    trial = replace(
-        pose_trial("path-1"),
+def path_trial(trial_id: str = "path-1") -> Trial:
+    """A clause-8 continuous path: pass through (1.5, 0), stop at (1.5, 1) heading 90 deg."""
+    return replace(
+        pose_trial(trial_id),
         clause="path_deviation",
         command_poses=((1.5, 0.0, 0.0), (1.5, 1.0, 90.0)),
         stops=(False, True),
         measured=(False, True),
         pass_through_radius=0.3,
     )
+
+
+def test_continuous_path_passes_through_intermediate_goals(router: str) -> None:
+    prof = profile("ros2dds")
+    trial = path_trial()
     server = serve(router, prof)
     with serving(server, backend(router, prof)) as be:
         record = be.execute(trial, deadline=30)

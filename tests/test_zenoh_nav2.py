@@ -24,7 +24,7 @@ from isoplan.backends.zenoh.simrobot import SimRobotServer, SimSettings
 from isoplan.spec.errors import TrialAborted
 from isoplan.spec.lab_profile import LabProfile, Timeouts, Topics
 from isoplan.spec.trial import Solid
-from test_zenoh_backend import assert_attained, backend
+from test_zenoh_backend import assert_attained, backend, path_trial
 from test_zenoh_emulator import factory, pose_trial
 
 pytestmark = pytest.mark.zenoh
@@ -335,14 +335,7 @@ def test_topic_goals_read_the_navigators_status_too(router: str, convention: str
 def test_topic_goals_complete_a_continuous_path(router: str) -> None:
     """Pass-through goals on the goal topic do not abort each other into a refusal."""
     prof = profile("ros2dds", goal="topic")
-    trial = replace(
-        pose_trial(),
-        clause="path_deviation",
-        command_poses=((1.5, 0.0, 0.0), (1.5, 1.0, 90.0)),
-        stops=(False, True),
-        measured=(False, True),
-        pass_through_radius=0.3,
-    )
+    trial = path_trial("pose-1")
     server = serve(router, prof)
     with serving(server, backend(router, prof)) as be:
         record = be.execute(trial, deadline=30)
