@@ -36,6 +36,11 @@ SIX = (
     "  path_deviation: {paths: [rectangular], trials: 1, loads: none}\n"
     "  narrow_passage: {clearances: [0.5 L_U], trials: 1, loads: none}\n"
     "  mapping: {trials: 1, loads: none}\n"
+    # the simulated robot publishes nothing while its planner (clauses 7, 9) runs inside a
+    # simulation step - planner_time 1 s per request, several requests, a Python validity
+    # check: on a busy 2-core host more than robot_silence's 5 s of wall clock. Silence as
+    # a fault is tested on its own (mocap-silent-2s, test_zenoh_backend).
+    "zenoh: {timeouts: {robot_silence: 60}}\n"
 )
 
 
