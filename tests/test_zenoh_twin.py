@@ -48,10 +48,10 @@ def plan(tmp_path: Path, base: str, body: str) -> Path:
     return path
 
 
-def lab_profile(tmp_path: Path, convention: str, distro: str) -> Path:
+def lab_profile(tmp_path: Path, convention: str, distro: str, goal: str = "action") -> Path:
     path = tmp_path / "lab.yaml"
     path.write_text(
-        f"convention: {convention}\nros_distro: {distro}\nnamespace: twin\n"
+        f"convention: {convention}\nros_distro: {distro}\nnamespace: twin\ngoal: {goal}\n"
         "topics: {map: null, cmd_vel: cmd_vel}\n"
     )
     return path
@@ -120,7 +120,7 @@ def nothing_drives_on(events: list[dict]) -> None:
     assert last["active"] is None and not last["moving"], last
 
 
-def graph_checks(events: list[dict], convention: str, distro: str) -> None:
+def graph_checks(events: list[dict], convention: str, distro: str, goal: str = "action") -> None:
     assert not [e for e in events if e["event"].endswith("_refused")], "the robot refused isoplan's data"  # fmt: skip
     if convention != "rmw_zenoh":
         return
@@ -128,12 +128,17 @@ def graph_checks(events: list[dict], convention: str, distro: str) -> None:
     assert any(k.endswith("/NN/%/%twin/isoplan") for k in tokens), tokens
     store = nav2_twin_types.typestore(distro)
     want = {
-        "%twin%navigate_to_pose%_action%send_goal": "nav2_msgs/action/NavigateToPose_SendGoal",
-        "%twin%navigate_to_pose%_action%cancel_goal": "action_msgs/srv/CancelGoal",
-        "%twin%navigate_to_pose%_action%status": "action_msgs/msg/GoalStatusArray",
         "%twin%vrpn_mocap%robot%pose": "geometry_msgs/msg/PoseStamped",
         "%twin%cmd_vel": "geometry_msgs/msg/Twist",
     }
+    if goal == "action":
+        want |= {
+            "%twin%navigate_to_pose%_action%send_goal": "nav2_msgs/action/NavigateToPose_SendGoal",
+            "%twin%navigate_to_pose%_action%cancel_goal": "action_msgs/srv/CancelGoal",
+            "%twin%navigate_to_pose%_action%status": "action_msgs/msg/GoalStatusArray",
+        }
+    else:
+        want["%twin%goal_pose"] = "geometry_msgs/msg/PoseStamped"
     for name, typename in want.items():
         found = {k.split("/")[-2] for k in tokens if f"/isoplan/{name}/" in k}
         expected = "TypeHashNotSupported" if distro == "humble" else nav2_twin_types.rihs01(store, typename)  # fmt: skip
@@ -141,12 +146,17 @@ def graph_checks(events: list[dict], convention: str, distro: str) -> None:
 
 
 @pytest.mark.parametrize(
-    ("convention", "distro"),
-    [("ros2dds", "jazzy"), ("rmw_zenoh", "jazzy"), ("rmw_zenoh", "humble")],
+    ("convention", "distro", "goal"),
+    [
+        ("ros2dds", "jazzy", "action"),
+        ("rmw_zenoh", "jazzy", "action"),
+        ("rmw_zenoh", "humble", "action"),
+        ("rmw_zenoh", "jazzy", "topic"),  # goal_pose, the navigator's status read for the outcome
+    ],
 )
-def test_pose_plan_on_an_independent_nav2_robot(router: str, tmp_path: Path, convention: str, distro: str) -> None:  # fmt: skip
+def test_pose_plan_on_an_independent_nav2_robot(router: str, tmp_path: Path, convention: str, distro: str, goal: str) -> None:  # fmt: skip
     plan_path = plan(tmp_path, "pose", POSE)
-    profile = lab_profile(tmp_path, convention, distro)
+    profile = lab_profile(tmp_path, convention, distro, goal)
     with nav2_twin(router, tmp_path, convention, distro, "--abort-every", str(ABORT_EVERY)) as log:
         code = run(plan_path, tmp_path / "twin.db", router, profile)
     events = read_log(log)
@@ -183,7 +193,7 @@ def test_pose_plan_on_an_independent_nav2_robot(router: str, tmp_path: Path, con
     assert results["A_p"].value == pytest.approx(a_p, abs=0.001)
     assert abs(results["A_o"].value) == pytest.approx(abs(a_o), abs=0.05)
     nothing_drives_on(events)
-    graph_checks(events, convention, distro)
+    graph_checks(events, convention, distro, goal)
 
 
 @pytest.mark.parametrize(("convention", "distro"), [("ros2dds", "humble"), ("rmw_zenoh", "jazzy")])
