@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import re
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from html import escape
 from typing import Any
 
@@ -25,7 +25,7 @@ from isoplan.runner.report.checks import (
 )
 from isoplan.runner.report.data import WORLDS, ClauseSection, MetricRow, ReportData
 from isoplan.runner.report.plan_units import unit_at
-from isoplan.runner.report.plots import render_svg
+from isoplan.runner.report.plots import render_all
 from isoplan.spec.trial import CLAUSE_METHODS
 
 CONDITION_KEYS = ("temperature_degC", "humidity_pct", "illuminance_lx", "battery_pct")
@@ -84,8 +84,9 @@ def render_html(report: ReportData) -> str:
         _section("defaults", "5 Project defaults used", _defaults(report)),
     ]
     figure_no = 0
+    svgs = iter(render_all([fig for section in report.clauses for fig in section.figures]))
     for i, section in enumerate(report.clauses, start=6):
-        body, figure_no = _clause(section, figure_no)
+        body, figure_no = _clause(section, figure_no, svgs)
         parts.append(
             f'<section class="clause" id="clause-{section.number}" data-clause="{section.clause}">'
             f"<h2>{i} Clause {section.number}: {escape(section.title)}</h2>{body}</section>"
@@ -586,7 +587,8 @@ VERDICT_CLASS = {"pass": "pass", "fail": "fail", "conditional": "warn"}
 VERDICT_TEXT = {"pass": "met", "fail": "NOT MET", "conditional": "CONDITIONAL"}
 
 
-def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
+def _clause(section: ClauseSection, figure_no: int, svgs: Iterator[str]) -> tuple[str, int]:
+    """One clause's section; ``svgs`` yields the drawn figures in report order."""
     configs = "".join(
         f"<tr><td>{escape(c.key)}</td><td>{_value(dict(c.parameters))}</td>"
         f'<td class="num">{c.length_unit * 1000:.0f} mm</td><td class="num">{c.trials}</td>'
@@ -608,7 +610,7 @@ def _clause(section: ClauseSection, figure_no: int) -> tuple[str, int]:
         out.append("<h3>Plots</h3>")
     for fig in section.figures:
         figure_no += 1
-        svg = _scope_ids(render_svg(fig), f"f{figure_no}-")
+        svg = _scope_ids(next(svgs), f"f{figure_no}-")
         out.append(
             f'<figure class="plot" id="figure-{figure_no}" data-kind="{fig.kind}">{svg}'
             f"<figcaption>Figure {figure_no}: {escape(fig.title)}</figcaption></figure>"

@@ -10,8 +10,9 @@ from __future__ import annotations
 
 import io
 import math
+import os
 import re
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from isoplan.runner.report.data import Figure
@@ -54,6 +55,26 @@ def render_svg(figure: Figure) -> str:
     text = text[text.index("<svg") :]
     text = re.sub(r"<metadata>.*?</metadata>", "", text, flags=re.S)  # RDF licence block
     return re.sub(r"<!--.*?-->", "", text, flags=re.S)
+
+
+def render_all(figures: Sequence[Figure]) -> list[str]:
+    """The ``<svg>`` text of each figure, in order, drawn on every core the process may use.
+
+    Each figure is drawn independently with the same salt, so the bytes are the same as
+    :func:`render_svg` one by one; a single core or a single figure draws in-process.
+    """
+    workers = min(len(os.sched_getaffinity(0)), len(figures))
+    if workers < 2:
+        return [render_svg(f) for f in figures]
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    import matplotlib  # imported once here, inherited by the forked workers
+
+    matplotlib.use("Agg", force=False)
+    context = multiprocessing.get_context("fork")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        return list(pool.map(render_svg, figures))
 
 
 def _rows(figure: Figure) -> int:
