@@ -105,6 +105,7 @@ def render(
         missing_summary,
         run_results,
     )
+    from isoplan.spec.accounting import NOT_RUN
 
     selection = selection or Selection()
     report = summary_report(store, run_id)
@@ -133,6 +134,9 @@ def render(
             note += " (exit 3; --allow-missing accepts it)"
         elif allow_missing and missing_summary(results):
             note += " (accepted: --allow-missing)"
+        not_run = sum(r["status"] == NOT_RUN for r in rows)
+        if not_run and not_run < lost:
+            note += f" and {not_run} not run"
         if not full:  # where the missing results are, per clause
             per = Counter(r["clause"] for r in rows if r["status"] != "computed")
             note += "; per clause: " + ", ".join(f"{c} {k}" for c, k in per.items())
