@@ -139,22 +139,34 @@ def serving(server: Any, backend: Any) -> Iterator[Any]:
         server.stop()
 
 
+def stop_process(proc: Any, grace: float = 10.0) -> int:
+    """SIGTERM ``proc``, SIGKILL it if it is still running after ``grace`` s; its exit code.
+    A robot process left behind would go on serving the next test on the shared router."""
+    import subprocess
+
+    proc.terminate()
+    try:
+        return proc.wait(timeout=grace)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 @contextmanager
-def sim_robot_process(router: str, plan: Path, convention: str, speed: str) -> Iterator[Any]:
+def sim_robot_process(router: str, plan: Path, speed: str, convention: str | None = None) -> Iterator[Any]:  # fmt: skip
     """``isoplan sim-robot`` for ``plan`` in its own process, until the block ends."""
     import subprocess
     import sys
 
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-         "--plan", str(plan), "--convention", convention, "--speed", speed],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
+    cmd = [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
+           "--plan", str(plan), "--speed", speed]  # fmt: skip
+    if convention is not None:
+        cmd += ["--convention", convention]
+    sim = subprocess.Popen(cmd, stderr=subprocess.DEVNULL)
     try:
         yield sim
     finally:
-        sim.terminate()
-        sim.wait(timeout=10)
+        stop_process(sim)
 
 
 def stored_count(store: Path) -> int:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import free_endpoint, sim_robot_process
+from fakes import free_endpoint, sim_robot_process, stop_process
 from isoplan.backends.zenoh.link import LinkSettings
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.drake, pytest.mark.slow]
@@ -77,7 +77,7 @@ def test_plan_on_the_simulated_robot_over_zenoh(
     plan = small_plan(tmp_path, clause)
     assert run(plan, tmp_path / "drake.db") == 0
     expected = records(tmp_path / "drake.db")
-    with sim_robot_process(router, plan, convention, SPEED):
+    with sim_robot_process(router, plan, SPEED, convention):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
                    "-o", f"convention={convention}", "--retries", "0")  # fmt: skip
     assert code == 0
@@ -143,8 +143,7 @@ def test_faults_mid_run_are_infrastructure_errors_and_the_run_goes_on(
         stop.set()
         watcher.join()
         for p in procs:
-            p.terminate()
-            p.wait(timeout=10)
+            stop_process(p)
     assert code == 0
     got = records(store)
     assert [row.outcome for row, _ in got] == ["completed", "completed"]
@@ -162,16 +161,8 @@ def test_mapping_plan_exports_the_robots_map_over_zenoh(router: str, tmp_path: P
 
     plan = PLANS / "mapping.yaml"
     assert run(plan, tmp_path / "drake.db") == 0
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-         "--plan", str(plan), "--speed", SPEED],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    try:
+    with sim_robot_process(router, plan, SPEED):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router)
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
     assert code == 0
     ((row, rec),) = records(tmp_path / "zenoh.db")
     assert row.outcome == "completed" and rec.occupancy_map is not None
@@ -235,17 +226,9 @@ def test_a_refused_passage_over_zenoh_is_the_robots_refusal(router: str, tmp_pat
     assert run(plan, tmp_path / "drake.db") == 3
     ((_, ref),) = records(tmp_path / "drake.db")
     assert ref.termination == "aborted_by_robot"
-    sim = subprocess.Popen(
-        [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
-         "--plan", str(plan), "--speed", SPEED],
-        stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    try:
+    with sim_robot_process(router, plan, SPEED):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
                    "--retries", "0")  # fmt: skip
-    finally:
-        sim.terminate()
-        sim.wait(timeout=10)
     assert code == 3
     ((row, rec),) = records(tmp_path / "zenoh.db")
     assert row.outcome == "failed_by_robot" and rec.termination == "aborted_by_robot"
@@ -269,7 +252,7 @@ def test_all_six_clauses_through_nav2s_actions(
     batch = run(plan, tmp_path / "drake.db")
     assert batch in (0, 3)  # 3: one trial per clause leaves some results not computed
     expected = records(tmp_path / "drake.db")
-    with sim_robot_process(router, plan, convention, SPEED):
+    with sim_robot_process(router, plan, SPEED, convention):
         code = run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router,
                    "-o", f"convention={convention}", "--retries", "0")  # fmt: skip
     assert code == batch  # the same results computed as in the batch simulator

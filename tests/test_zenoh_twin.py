@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from fakes import stop_process
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 pytest.importorskip("zenoh")
@@ -78,9 +79,8 @@ def nav2_twin(router: str, tmp_path: Path, convention: str, distro: str, *extra:
             time.sleep(0.05)
         yield log
     finally:
-        proc.terminate()
-        _, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, err.decode()
+        code = stop_process(proc, grace=60.0)  # it writes its final state on SIGTERM
+    assert code == 0, proc.stderr.read().decode()
 
 
 def run(plan_path: Path, store: Path, router: str, profile: Path) -> int:
