@@ -208,7 +208,7 @@ def test_fast_path_equals_rosbags_on_a_zstd_mcap_from_the_mcap_package(tmp_path:
     cols = read_pose_topic([path], GT)
     exp = np.asarray(expected)
     np.testing.assert_array_equal(cols.stamp_ns, stamps)
-    np.testing.assert_array_equal(cols.values[:, :2], exp[:, 1:3])
+    np.testing.assert_array_equal(cols.poses[:, :2], exp[:, 1:3])
     rec = read_log(path, BagTopics(ground_truth=(GT,)))
     wrapped = (rec.ground_truth.poses[:, 2] - exp[:, 3] + 180.0) % 360.0 - 180.0
     np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
@@ -242,8 +242,8 @@ def test_db3_fast_path_equals_rosbags_with_mixed_frame_ids(tmp_path: Path) -> No
         msgs = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages(conns)]
     np.testing.assert_array_equal(fast.stamp_ns, [rosio.stamp_ns(m) for m in msgs])
     np.testing.assert_array_equal(fast.log_ns, 10 + np.arange(3000))
-    expected = [(m.pose.position.x, m.pose.position.y, m.pose.orientation.x, m.pose.orientation.y, m.pose.orientation.z, m.pose.orientation.w) for m in msgs]  # fmt: skip
-    np.testing.assert_array_equal(fast.values, expected)
+    expected = [rosio.decode_pose(m)[1:] for m in msgs]  # the general decoder, message by message
+    np.testing.assert_array_equal(fast.poses, expected)
     _write_rosbags(tmp_path / "odom", "sqlite3", n=20)
     with pytest.raises(FastPathUnavailable, match="not cdr"):
         db3_poses.read_pose_topic(list((tmp_path / "odom").glob("*.db3")), "/odom")

@@ -159,7 +159,7 @@ class _Source:
     def __init__(self, reader: Any, path: Path, present: dict[str, str], gt_topic: str | None, wanted: list[str], notes: list[str], tf_topics: list[str] = ()) -> None:  # fmt: skip
         self.reader, self.path, self.present, self.notes = reader, path, present, notes
         self.poses: dict[str, PoseColumns] = {}
-        self.tf: dict[str, list[TfColumns]] = {}
+        self.tf: dict[str, TfColumns] = {}
         self.raw: RawMessages | None = None
         fast, self.files = _storage_files(path)
         pose_topic = (
@@ -203,7 +203,7 @@ class _Source:
         event_driven = msgtype in EVENT_DRIVEN
         if topic in self.poses:
             c = self.poses[topic]
-            track = _columns_track(c.stamp_ns, c.log_ns, c.values, c.frame_id, topic, self.notes)
+            track = _track(c.stamp_ns, c.log_ns, c.poses, c.frame_id, topic, self.notes)
             return replace(track, frames=(c.frame_id, topic))
         fields_of = POSE_TYPES[msgtype]
         stamps, logs, rows, frame_id, child = [], [], [], "", ""
@@ -213,8 +213,9 @@ class _Source:
             stamps.append(rosio.stamp_ns(msg))
             logs.append(t_ns)
             rows.append(fields_of(msg))
-        values = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
-        track = _columns_track(np.asarray(stamps, np.int64), np.asarray(logs, np.int64), values, frame_id, topic, self.notes)  # fmt: skip
+        v = np.asarray(rows, dtype=np.float64).reshape(-1, 6)
+        poses = poses_from_quaternions(v[:, 0], v[:, 1], v[:, 2], v[:, 3], v[:, 4], v[:, 5])
+        track = _track(np.asarray(stamps, np.int64), np.asarray(logs, np.int64), poses, frame_id, topic, self.notes)  # fmt: skip
         return replace(track, frames=(frame_id, child or topic), event_driven=event_driven)
 
 
@@ -225,14 +226,9 @@ def _tf_track(source: _Source, path: Path, tf_topics: list[str], chain: TfChain,
     for topic in tf_topics:
         static = topic.rstrip("/").endswith("tf_static")
         if topic in source.tf:
-            by_pair: dict[tuple[str, str], list[tuple[np.ndarray, np.ndarray]]] = {}
-            for cols in source.tf[topic]:
-                stamps = np.where(cols.stamp_ns != 0, cols.stamp_ns, cols.log_ns)
-                for k, key in enumerate(cols.pairs):
-                    rows = cols.pair == k if len(cols.pairs) > 1 else slice(None)
-                    by_pair.setdefault(key, []).append((stamps[rows], cols.values[rows]))
-            for (parent, child), parts in by_pair.items():
-                tree.add(parent, child, static, np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]))  # fmt: skip
+            for (parent, child), parts in source.tf[topic].edges.items():
+                for stamps, logs, values in parts:
+                    tree.add(parent, child, static, stamps if stamps.all() else np.where(stamps != 0, stamps, logs), values)  # fmt: skip
             continue
         samples: dict[tuple[str, str], tuple[list[int], list[tuple[float, ...]]]] = {}
         for log_ns, msg in source.messages(topic):
@@ -303,18 +299,9 @@ def _storage_files(path: Path) -> tuple[Any, list[Path]]:
     return modules.get(files[0].suffix), files
 
 
-def _columns_track(
-    stamp_ns: np.ndarray,
-    log_ns: np.ndarray,
-    v: np.ndarray,
-    frame_id: str,
-    topic: str,
-    notes: list[str],
-) -> Track:
+def _track(stamp_ns: np.ndarray, log_ns: np.ndarray, poses: np.ndarray, frame_id: str, topic: str, notes: list[str]) -> Track:  # fmt: skip
     t = stamp_ns
     if t.size and not t.any():
         notes.append(f"{topic}: header stamps are all zero; using the log time")
         t = log_ns
-    return Track(
-        t, poses_from_quaternions(v[:, 0], v[:, 1], v[:, 2], v[:, 3], v[:, 4], v[:, 5]), frame_id
-    )
+    return Track(t, poses, frame_id)

@@ -13,9 +13,11 @@ rosbags.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from isoplan.backends import rosio
+from isoplan.backends.logs.clean import poses_from_quaternions
 
 
 class FastPathUnavailable(Exception):
@@ -24,22 +26,25 @@ class FastPathUnavailable(Exception):
 
 @dataclass
 class PoseColumns:
-    """Raw columns of one topic: header stamp and log time (ns), x, y, qx, qy, qz, qw."""
+    """One pose topic: header stamp and log time (ns), and the planar poses (N, 3) x, y,
+    theta_deg (NaN heading where the quaternion is all zero, dropped when cleaned)."""
 
     stamp_ns: np.ndarray
     log_ns: np.ndarray
-    values: np.ndarray  # (N, 6)
+    poses: np.ndarray
     frame_id: str = ""
     """header.frame_id of the first message."""
 
     @classmethod
     def concatenate(cls, parts: list[PoseColumns]) -> PoseColumns:
         if not parts:
-            return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 6)))
+            return cls(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 3)))
+        if len(parts) == 1:
+            return parts[0]
         return cls(
             np.concatenate([p.stamp_ns for p in parts]),
             np.concatenate([p.log_ns for p in parts]),
-            np.concatenate([p.values for p in parts]),
+            np.concatenate([p.poses for p in parts]),
             parts[0].frame_id,
         )
 
@@ -84,88 +89,194 @@ def gather(u8: np.ndarray, at: np.ndarray, dtype: str, pieces: Runs | None = Non
 
 
 def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray) -> PoseColumns:
-    """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified."""
-    if not ((u8[data] == 0) & (u8[data + 1] == 1)).all():
-        raise FastPathUnavailable("not little-endian CDR")
-    pieces = runs(data)
-    sec = gather(u8, data + 4, "<i4", pieces).astype(np.int64)
-    nsec = gather(u8, data + 8, "<u4", pieces).astype(np.int64)
-    str_len = gather(u8, data + 12, "<u4", pieces).astype(np.int64)
-    base = data + 4 + (12 + str_len + 7) // 8 * 8
-    if not (base + 56 == data + size).all():
-        raise FastPathUnavailable("PoseStamped records of unexpected size")
-    if (str_len != str_len[0]).any():
-        pieces = runs(base)
-    cols = [0, 8, 24, 32, 40, 48]  # x, y, qx, qy, qz, qw (z at 16 is not needed)
-    values = np.empty((data.size, len(cols)))
-    for j, c in enumerate(cols):
-        values[:, j] = gather(u8, base + c, "<f8", pieces)
-    columns = PoseColumns(sec * 1_000_000_000 + nsec, log_ns, values)
-    last = _verify(bytes(u8[data[-1] : data[-1] + size[-1]]), columns, len(data) - 1)
-    columns.frame_id = _verify(bytes(u8[data[0] : data[0] + size[0]]), columns, 0) if len(data) > 1 else last  # fmt: skip
-    return columns
+    """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified.
+
+    Records of one size are viewed as a structured array (the fields at their offsets, no
+    copy when they are equally spaced) per frame_id length; the planar pose is computed
+    from those fields in one pass per layout.
+    """
+    stamp = np.empty(data.size, np.int64)
+    poses = np.empty((data.size, 3))
+    frame_id = ""
+    for rows, table in size_groups(u8, data, size):
+        for sub, rec in _layouts(table, rows, 12, _pose_dtype):
+            if rec is None:
+                raise FastPathUnavailable(f"PoseStamped records of unexpected size {table.shape[1]}")  # fmt: skip
+            if not (rec["enc"] == CDR_LE).all():
+                raise FastPathUnavailable("not little-endian CDR")
+            sec, nsec = rec["sec"].astype(np.int64), rec["nsec"]
+            stamp[sub] = sec * 1_000_000_000 + nsec
+            poses[sub] = poses_from_quaternions(rec["x"], rec["y"], rec["qx"], rec["qy"], rec["qz"], rec["qw"])  # fmt: skip
+            first = _verify(rec[0])
+            _verify(rec[-1])
+            if isinstance(sub, slice) or sub[0] == 0:  # the layout of the first record
+                frame_id = first
+    return PoseColumns(stamp, log_ns, poses, frame_id)
 
 
-def _verify(raw: bytes, columns: PoseColumns, i: int) -> str:
-    """Compare record i with rosbags' deserialisation; returns its frame_id."""
-    msg = rosio.deserialize(raw, rosio.POSE_STAMPED)
+CDR_LE = 0x0100
+"""The first two bytes of a little-endian CDR encapsulation header (``00 01``) as ``<u2``."""
+
+
+def _pose_dtype(frame_len: int, size: int) -> np.dtype | None:
+    """The PoseStamped layout of records of ``size`` bytes whose frame_id (with its NUL)
+    has ``frame_len`` bytes; None when the sizes disagree."""
+    base = 4 + (12 + frame_len + 7) // 8 * 8
+    if base + 56 != size:
+        return None
+    names = ["enc", "sec", "nsec", "x", "y", "qx", "qy", "qz", "qw"]
+    offsets = [0, 4, 8, base, base + 8, base + 24, base + 32, base + 40, base + 48]
+    formats = ["<u2", "<i4", "<u4", *["<f8"] * 6]
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
+
+
+def size_groups(u8: np.ndarray, data: np.ndarray, size: np.ndarray) -> list[tuple[slice | np.ndarray, np.ndarray]]:  # fmt: skip
+    """The records at ``data`` grouped by size: (their indexes, an (n, size) uint8 table of
+    them, a strided view when they are equally spaced, else a copy)."""
+    if size.size == 0:
+        return []
+    if (size == size[0]).all():
+        return [(slice(None), record_table(u8, data, int(size[0])))]
+    out: list[tuple[slice | np.ndarray, np.ndarray]] = []
+    for n in np.unique(size).tolist():
+        rows = np.flatnonzero(size == n)
+        out.append((rows, record_table(u8, data[rows], n)))
+    return out
+
+
+Layouts = list[tuple[slice | np.ndarray, np.ndarray | None]]
+
+
+def _layouts(table: np.ndarray, rows: slice | np.ndarray, at: int, dtype_of: Any) -> Layouts:
+    """Split equal-size records (``table``, their indexes ``rows``) by the uint32 string
+    length at byte ``at``: (indexes, structured view with ``dtype_of(length, size)``, None
+    where that gives None: records of another layout)."""
+    n, size = table.shape
+    if n == 0:
+        return []
+    if size < at + 4:
+        raise FastPathUnavailable(f"records of {size} bytes are too short")
+    lengths = table[:, at : at + 4].view("<u4")[:, 0]
+    values = [int(lengths[0])] if (lengths == lengths[0]).all() else np.unique(lengths).tolist()
+    out: Layouts = []
+    for length in values:
+        dtype = dtype_of(length, size)
+        if len(values) == 1:
+            out.append((rows, None if dtype is None else table.view(dtype)[:, 0]))
+            continue
+        mine = np.flatnonzero(lengths == length)
+        index = mine if isinstance(rows, slice) else rows[mine]
+        out.append((index, None if dtype is None else np.ascontiguousarray(table[mine]).view(dtype)[:, 0]))  # fmt: skip
+    return out
+
+
+def _verify(rec: np.void) -> str:
+    """Compare one decoded record with rosbags' deserialisation; returns its frame_id."""
+    msg = rosio.deserialize(rec.tobytes(), rosio.POSE_STAMPED)
     p, q = msg.pose.position, msg.pose.orientation
     expected = (rosio.stamp_ns(msg), p.x, p.y, q.x, q.y, q.z, q.w)
-    got = (int(columns.stamp_ns[i]), *columns.values[i].tolist())
+    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *(float(rec[k]) for k in ("x", "y", "qx", "qy", "qz", "qw")))  # fmt: skip
     if expected != got:
         raise FastPathUnavailable(f"fast path disagrees with rosbags: {got} != {expected}")
     return str(msg.header.frame_id)
 
 
+TfPart = tuple[np.ndarray, np.ndarray, np.ndarray]
+"""Samples of one TF edge: header stamps and log times (ns), values (n, 7) tx, ty, tz, qx,
+qy, qz, qw."""
+
+
 @dataclass
 class TfColumns:
-    """Transforms of ``tf2_msgs/msg/TFMessage`` records: header stamp and log time (ns),
-    ``values`` (n, 7) tx, ty, tz, qx, qy, qz, qw and, per row, the index of its
-    (parent, child) frame pair in ``pairs``."""
+    """Transforms of one topic's ``tf2_msgs/msg/TFMessage`` records, by (parent, child)
+    frame pair, in file order."""
 
-    stamp_ns: np.ndarray
-    log_ns: np.ndarray
-    values: np.ndarray
-    pair: np.ndarray
-    pairs: list[tuple[str, str]]
+    edges: dict[tuple[str, str], list[TfPart]]
+
+    def add(self, pair: tuple[str, str], part: TfPart) -> None:
+        self.edges.setdefault(pair, []).append(part)
 
 
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 
-def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray) -> TfColumns:
-    """TFMessage records at byte offsets ``data`` (lengths ``size``) of ``u8``.
+def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, into: TfColumns) -> None:  # fmt: skip
+    """Add the TFMessage records at byte offsets ``data`` (lengths ``size``) of ``u8`` to
+    ``into``.
 
     A message with one transform (what odometry and localisation publish) is decoded with
-    numpy: records of one size are copied into a table whose columns are the fields: the
-    sequence length at 4, ``header.stamp``, ``frame_id``, ``child_frame_id`` aligned to 4
-    and the seven float64 aligned to 8 (relative to the end of the encapsulation header),
-    the layout read from the first row and checked on every row. Other messages (several
-    transforms: static TF, joint states) are deserialised by rosbags. The first and last
-    record of every layout are checked against rosbags.
+    numpy: records of one size are viewed as a structured array per layout, the fields at
+    their offsets: the sequence length at 4, ``header.stamp``, ``frame_id``,
+    ``child_frame_id`` aligned to 4 and the seven float64 aligned to 8 (relative to the end
+    of the encapsulation header), every row checked to have that layout; frame names are
+    compared as byte columns. Other messages (several transforms: static TF, joint states)
+    are deserialised by rosbags. The first and last record of every layout are checked
+    against rosbags.
     """
-    if not ((u8[data] == 0) & (u8[data + 1] == 1)).all():
-        raise FastPathUnavailable("not little-endian CDR")
-    columns = TfColumns(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 7)), np.zeros(0, np.int64), [])  # fmt: skip
-    parts: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
     rest: list[np.ndarray] = []
-    for n in np.unique(size).tolist():
-        rows = np.flatnonzero(size == n)
-        for r, stamps, values, local, names in _tf_table(
-            record_table(u8, data[rows], n), rows, rest
-        ):
-            for p in names:
-                if p not in columns.pairs:
-                    columns.pairs.append(p)
-            to_global = np.asarray([columns.pairs.index(p) for p in names], np.int64)
-            parts.append((r, stamps, values, to_global[local]))
-    if parts:
-        columns.stamp_ns = np.concatenate([p[1] for p in parts])
-        columns.log_ns = log_ns[np.concatenate([p[0] for p in parts])]
-        columns.values = np.vstack([p[2] for p in parts])
-        columns.pair = np.concatenate([p[3] for p in parts])
-    _append_many(columns, u8, data, size, log_ns, np.sort(np.concatenate(rest)) if rest else np.zeros(0, np.int64))  # fmt: skip
-    return columns
+    for rows, table in size_groups(u8, data, size):
+        index = np.arange(data.size)[rows]
+        if table.shape[1] < 24:
+            rest.append(index)
+            continue
+        one = table[:, 4:8].view("<u4")[:, 0] == 1
+        if not one.all():
+            rest.append(index[~one])
+            table, index = np.ascontiguousarray(table[one]), index[one]
+        for sub, rec in _layouts(table, index, 16, _tf_dtype_outer(table)):
+            if rec is None:
+                rest.append(sub)
+                continue
+            if not (rec["enc"] == CDR_LE).all():
+                raise FastPathUnavailable("not little-endian CDR")
+            stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nsec"]
+            values = np.column_stack([rec[k] for k in _TF_VALUES])
+            for mine, pair in _pairs(rec):
+                _verify_tf(rec[mine][0], pair)
+                _verify_tf(rec[mine][-1], pair)
+                into.add(pair, (stamps[mine], log_ns[sub][mine], values[mine]))
+    _append_many(into, u8, data, size, log_ns, np.sort(np.concatenate(rest)) if rest else np.zeros(0, np.int64))  # fmt: skip
+
+
+_TF_VALUES = ("tx", "ty", "tz", "qx", "qy", "qz", "qw")
+
+
+def _tf_dtype_outer(table: np.ndarray) -> Any:
+    """The layout of one-transform TFMessage records of ``table``'s size, given the
+    frame_id length; the child_frame_id length is read from the first row and checked on
+    every row (None: not this layout, deserialised by rosbags)."""
+
+    def dtype_of(l1: int, size: int) -> np.dtype | None:
+        o2 = 4 + (16 + l1 + 3) // 4 * 4
+        if not l1 or o2 + 4 > size:
+            return None
+        rows = table[:, 16:20].view("<u4")[:, 0] == l1
+        l2_all = table[rows, o2 : o2 + 4].view("<u4")[:, 0]
+        l2 = int(l2_all[0])
+        o3 = 4 + (o2 + l2 + 7) // 8 * 8
+        if not l2 or not (l2_all == l2).all() or o3 + 56 != size:
+            return None
+        names = ["enc", "sec", "nsec", "l2", "parent", "child", *_TF_VALUES]
+        offsets = [0, 8, 12, o2, 20, o2 + 4, *range(o3, o3 + 56, 8)]
+        formats = ["<u2", "<i4", "<u4", "<u4", f"V{l1 - 1}", f"V{l2 - 1}", *["<f8"] * 7]
+        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})  # fmt: skip
+
+    return dtype_of
+
+
+def _pairs(rec: np.ndarray) -> list[tuple[slice | np.ndarray, tuple[str, str]]]:
+    """The (parent, child) frame pairs of one-transform records: (their rows, the pair)."""
+    parent, child = rec["parent"], rec["child"]
+    if (parent == parent[0]).all() and (child == child[0]).all():
+        return [(slice(None), (parent[0].tobytes().decode(), child[0].tobytes().decode()))]
+    out: list[tuple[slice | np.ndarray, tuple[str, str]]] = []
+    left = np.arange(rec.size)
+    while left.size:
+        same = (parent[left] == parent[left[0]]) & (child[left] == child[left[0]])
+        k = left[0]
+        out.append((left[same], (parent[k].tobytes().decode(), child[k].tobytes().decode())))
+        left = left[~same]
+    return out
 
 
 def record_table(u8: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
@@ -179,92 +290,31 @@ def record_table(u8: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
         else:
             views.append(u8[at[first:stop, None] + np.arange(size)])
     if len(views) == 1:
-        return np.ascontiguousarray(views[0])
+        return views[0]
     # neighbouring pieces share their end sample: drop the duplicate rows
     return np.concatenate([views[0], *(v[1:] for v in views[1:])])
 
 
-def _u4(table: np.ndarray, at: int) -> np.ndarray:
-    return np.ascontiguousarray(table[:, at : at + 4]).view("<u4")[:, 0]
-
-
-_Layout = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, list[tuple[str, str]]]
-
-
-def _tf_table(table: np.ndarray, rows: np.ndarray, rest: list[np.ndarray]) -> list[_Layout]:
-    """Equal-size records (one per row of ``table``, their indexes ``rows``): (rows,
-    stamps, values, frame-pair index per row, frame pairs) for every layout of
-    one-transform messages, checked against rosbags on its first and last row; other rows
-    go to ``rest``."""
-    out: list[_Layout] = []
-    if table.shape[1] < 24:
-        rest.append(rows)
-        return out
-    one = _u4(table, 4) == 1
-    if not one.all():
-        rest.append(rows[~one])
-        table, rows = table[one], rows[one]
-    l1_all = _u4(table, 16)
-    layouts = np.unique(l1_all).tolist()
-    for l1 in layouts:
-        if len(layouts) == 1:
-            t, r = table, rows
-        else:
-            sel = l1_all == l1
-            t, r = table[sel], rows[sel]
-        o2 = 4 + (16 + l1 + 3) // 4 * 4
-        l2 = _u4(t, o2) if o2 + 4 <= t.shape[1] else np.zeros(1, np.uint32)
-        o3 = 4 + (o2 + int(l2[0]) + 7) // 8 * 8
-        if not l1 or not l2[0] or not (l2 == l2[0]).all() or o3 + 56 != t.shape[1]:
-            rest.append(r)
-            continue
-        sec = np.ascontiguousarray(t[:, 8:12]).view("<i4")[:, 0].astype(np.int64)
-        stamps = sec * 1_000_000_000 + _u4(t, 12).astype(np.int64)
-        values = np.ascontiguousarray(t[:, o3 : o3 + 56]).view("<f8")
-        key = np.hstack([t[:, 20 : 20 + l1 - 1], t[:, o2 + 4 : o2 + 4 + int(l2[0]) - 1]])
-        words = key.view(np.dtype((np.void, key.shape[1])))[:, 0]  # one byte string per row
-        local = np.zeros(len(r), np.int64)
-        names: list[tuple[str, str]] = []
-        left = np.arange(len(r))
-        while left.size:
-            same = words[left] == words[left[0]]
-            name = key[left[0]].tobytes()
-            names.append((name[: l1 - 1].decode(), name[l1 - 1 :].decode()))
-            local[left[same]] = len(names) - 1
-            left = left[~same]
-        for i in {0, len(r) - 1}:
-            _verify_tf(t[i].tobytes(), (int(stamps[i]), *names[local[i]], *values[i].tolist()))
-        out.append((r, stamps, values, local, names))
-    return out
-
-
-def _verify_tf(raw: bytes, got: tuple[object, ...]) -> None:
-    (tf,) = rosio.deserialize(raw, TF_MESSAGE).transforms
+def _verify_tf(rec: np.void, pair: tuple[str, str]) -> None:
+    """Compare one decoded record with rosbags' deserialisation."""
+    (tf,) = rosio.deserialize(rec.tobytes(), TF_MESSAGE).transforms
     t, q = tf.transform.translation, tf.transform.rotation
     expected = (rosio.stamp_ns(tf), tf.header.frame_id, tf.child_frame_id, t.x, t.y, t.z, q.x, q.y, q.z, q.w)  # fmt: skip
+    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *pair, *(float(rec[k]) for k in _TF_VALUES))  # fmt: skip
     if expected != got:
         raise FastPathUnavailable(f"TF fast path disagrees with rosbags: {got} != {expected}")
 
 
-def _append_many(columns: TfColumns, u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, which: np.ndarray) -> None:  # fmt: skip
+def _append_many(into: TfColumns, u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, which: np.ndarray) -> None:  # fmt: skip
     """Add the messages ``which`` (not one transform each) deserialised by rosbags."""
-    if not which.size:
-        return
-    stamps, logs, rows, pair = [], [], [], []
-    index = {p: k for k, p in enumerate(columns.pairs)}
+    found: dict[tuple[str, str], tuple[list[int], list[int], list[tuple[float, ...]]]] = {}
     for k in which.tolist():
         msg = rosio.deserialize(bytes(u8[data[k] : data[k] + size[k]]), TF_MESSAGE)
         for tf in msg.transforms:
             t, q = tf.transform.translation, tf.transform.rotation
-            key = (tf.header.frame_id, tf.child_frame_id)
-            if key not in index:
-                index[key] = len(columns.pairs)
-                columns.pairs.append(key)
+            stamps, logs, rows = found.setdefault((tf.header.frame_id, tf.child_frame_id), ([], [], []))  # fmt: skip
             stamps.append(rosio.stamp_ns(tf))
             logs.append(int(log_ns[k]))
             rows.append((t.x, t.y, t.z, q.x, q.y, q.z, q.w))
-            pair.append(index[key])
-    columns.stamp_ns = np.concatenate([columns.stamp_ns, np.asarray(stamps, np.int64)])
-    columns.log_ns = np.concatenate([columns.log_ns, np.asarray(logs, np.int64)])
-    columns.values = np.vstack([columns.values, np.asarray(rows).reshape(-1, 7)])
-    columns.pair = np.concatenate([columns.pair, np.asarray(pair, np.int64)])
+    for pair, (stamps, logs, rows) in found.items():
+        into.add(pair, (np.asarray(stamps, np.int64), np.asarray(logs, np.int64), np.asarray(rows).reshape(-1, 7)))  # fmt: skip

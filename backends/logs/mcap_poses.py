@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import mmap
 import struct
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import closing
 from io import BytesIO
 from pathlib import Path
 from typing import Any
@@ -53,7 +55,7 @@ def read_pose_topic(files: list[Path], topic: str) -> PoseColumns:
     return scan(files, topic, ())[0]
 
 
-def scan(files: list[Path], pose_topic: str | None, others: tuple[str, ...] | list[str], tf_topics: tuple[str, ...] | list[str] = ()) -> tuple[PoseColumns, RawMessages, dict[str, list[TfColumns]]]:  # fmt: skip
+def scan(files: list[Path], pose_topic: str | None, others: tuple[str, ...] | list[str], tf_topics: tuple[str, ...] | list[str] = ()) -> tuple[PoseColumns, RawMessages, dict[str, TfColumns]]:  # fmt: skip
     """One pass over ``files``: the PoseStamped ``pose_topic`` and the TFMessage
     ``tf_topics`` decoded in bulk, plus the raw messages of the ``others`` topics (for the
     caller to deserialise; they are few).
@@ -62,7 +64,7 @@ def scan(files: list[Path], pose_topic: str | None, others: tuple[str, ...] | li
     """
     parts: list[PoseColumns] = []
     raw: RawMessages = {t: [] for t in others}
-    tf: dict[str, list[TfColumns]] = {t: [] for t in tf_topics}
+    tf = {t: TfColumns({}) for t in tf_topics}
     for path in files:
         if path.stat().st_size < len(MAGIC):
             raise FastPathUnavailable(f"{path}: too short for MCAP")
@@ -93,51 +95,76 @@ def _summary(buf: memoryview, state: _Channels) -> None:
 
 
 def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumns]:
+    """The bulk topics of one file: the top-level records are listed first, then the chunks
+    are decompressed in a second thread, a few ahead of the one being decoded (zstd and
+    numpy release the GIL), and handled in file order."""
     if bytes(buf[:8]) != MAGIC:
         raise FastPathUnavailable(f"{path}: not an MCAP file")
     _summary(buf, state)
-    parts: list[PoseColumns] = []
-    loose: list[int] = []  # offsets of pose message records outside chunks
-    chunk: bytes | None = None
-    index: dict[int, np.ndarray] = {}
+    steps: list[tuple[int, Any]] = []  # (opcode, record body or chunk body + its indexes)
+    loose: list[int] = []  # offsets of bulk message records outside chunks
     pos, end = 8, len(buf)
     while pos + 9 <= end:
         op, length = _HEAD.unpack_from(buf, pos)
         body = pos + 9
-        if op == OP_MESSAGE_INDEX and chunk is not None:
+        if op == OP_MESSAGE_INDEX and steps and steps[-1][0] == OP_CHUNK:
             channel, size = struct.unpack_from("<HI", buf, body)
-            entries = np.frombuffer(buf, "<u8", size // 8, body + 6).reshape(-1, 2)
-            index[channel] = entries[:, 1].astype(np.int64)
-            pos = body + length
-            continue
-        if chunk is not None:
-            part = _read_chunk(chunk, state, index)
-            if part is not None:
-                parts.append(part)
-            chunk, index = None, {}
-        if op in (OP_DATA_END, OP_FOOTER):
+            # (log time, offset) pairs, copied: nothing may keep a view of the mapped file
+            steps[-1][1][1][channel] = np.frombuffer(buf, "<u8", size // 8, body + 6)[1::2].astype(np.int64)  # fmt: skip
+        elif op in (OP_DATA_END, OP_FOOTER):
             break
-        if op in (OP_SCHEMA, OP_CHANNEL):
-            state.register(op, bytes(buf[body : body + length]))
+        elif op in (OP_SCHEMA, OP_CHANNEL):
+            steps.append((op, bytes(buf[body : body + length])))
         elif op == OP_CHUNK:
-            chunk = bytes(buf[body : body + length])
+            steps.append((op, (bytes(buf[body : body + length]), {})))
         elif op == OP_MESSAGE:
-            channel = struct.unpack_from("<H", buf, body)[0]
-            if channel in state.targets or channel in state.tf:
-                loose.append(pos)
-            elif channel in state.others:
-                state.keep(channel, bytes(buf[pos : body + length]))
+            steps.append((op, pos))
         pos = body + length
-    if chunk is not None:
-        part = _read_chunk(chunk, state, index)
-        if part is not None:
-            parts.append(part)
+    parts: list[PoseColumns] = []
+    chunks = _prefetched(_decompress, [item[0] for op, item in steps if op == OP_CHUNK])
+    with closing(chunks):
+        for op, item in steps:
+            if op in (OP_SCHEMA, OP_CHANNEL):
+                state.register(op, item)
+            elif op == OP_CHUNK:
+                parts += _read_chunk(next(chunks), state, item[1])
+            else:
+                channel = struct.unpack_from("<H", buf, item + 9)[0]
+                if channel in state.bulk:
+                    loose.append(item)
+                elif channel in state.others:
+                    (length,) = struct.unpack_from("<Q", buf, item + 1)
+                    state.keep(channel, bytes(buf[item : item + 9 + length]))
     if loose:
         u8 = np.frombuffer(bytes(buf), np.uint8)
-        part = state.extract(u8, np.asarray(loose, np.int64))
-        if part is not None:
-            parts.append(part)
+        parts += state.extract(u8, state.by_channel(u8, np.asarray(loose, np.int64)))
     return parts
+
+
+PREFETCH = 4
+"""Chunks decompressed ahead of the one being decoded (about 1 MiB each in rosbag2 bags)."""
+
+
+def _prefetched(work: Callable[[Any], Any], items: list[Any]) -> Iterator[Any]:
+    """``work(item)`` for every item, in order, computed in a second thread up to
+    ``PREFETCH`` items ahead."""
+    if len(items) < 2:
+        yield from map(work, items)
+        return
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(1, thread_name_prefix="isoplan-mcap") as pool:
+        pending = deque(pool.submit(work, item) for item in items[:PREFETCH])
+        following = iter(items[PREFETCH:])
+        try:
+            while pending:
+                done = pending.popleft().result()
+                if (item := next(following, None)) is not None:
+                    pending.append(pool.submit(work, item))
+                yield done
+        finally:
+            for future in pending:
+                future.cancel()
 
 
 class _Channels:
@@ -145,7 +172,7 @@ class _Channels:
     ``tf`` those of the TFMessage topics (decoded in bulk into ``tf_parts``), ``others``
     those of the topics whose raw messages are kept in ``raw``."""
 
-    def __init__(self, topic: str | None, raw: RawMessages, tf_parts: dict[str, list[TfColumns]]) -> None:  # fmt: skip
+    def __init__(self, topic: str | None, raw: RawMessages, tf_parts: dict[str, TfColumns]) -> None:  # fmt: skip
         self.topic = topic
         self.raw = raw
         self.tf_parts = tf_parts
@@ -185,19 +212,29 @@ class _Channels:
         (log_ns,) = struct.unpack_from("<Q", record, 15)
         self.raw[self.others[channel]].append((log_ns, record[_MSG_HEAD:]))
 
-    def extract(self, u8: np.ndarray, starts: np.ndarray) -> PoseColumns | None:
-        """Decode the message records at ``starts`` (pose and TF channels, in any mix)."""
+    @property
+    def bulk(self) -> set[int]:
+        """Channel ids decoded in bulk (the pose topic and the TF topics)."""
+        return self.targets | set(self.tf)
+
+    def by_channel(self, u8: np.ndarray, starts: np.ndarray) -> dict[int, np.ndarray]:
+        """The message records at ``starts`` (bulk channels only) by channel id."""
+        if len(self.bulk) == 1:
+            return {next(iter(self.bulk)): starts}
         channel = gather(u8, starts + 9, "<u2", runs(starts))
-        pose: PoseColumns | None = None
-        for ch, topic in self.tf.items():
-            mine = starts[channel == ch]
-            if mine.size:
-                self.tf_parts[topic].append(_extract(u8, mine, decode_tf))
-        if self.targets:
-            mine = starts[np.isin(channel, list(self.targets))]
-            if mine.size:
-                pose = _extract(u8, mine, decode)
-        return pose
+        return {ch: mine for ch in self.bulk if (mine := starts[channel == ch]).size}
+
+    def extract(self, u8: np.ndarray, found: dict[int, np.ndarray]) -> list[PoseColumns]:
+        """Decode the message records found per bulk channel (offsets in file order): TF
+        channels into ``tf_parts``; the pose topic's records are returned."""
+        for ch, starts in found.items():
+            if ch in self.tf:
+                _extract(u8, starts, decode_tf, self.tf_parts[self.tf[ch]])
+        mine = [found[ch] for ch in found if ch in self.targets]
+        if not mine:
+            return []
+        starts = mine[0] if len(mine) == 1 else np.sort(np.concatenate(mine))
+        return [_extract(u8, starts, decode)]
 
 
 def _decompress(body: bytes) -> bytes:
@@ -219,27 +256,28 @@ def _decompress(body: bytes) -> bytes:
     raise FastPathUnavailable(f"chunk compression {compression!r}")
 
 
-def _read_chunk(body: bytes, state: _Channels, index: dict[int, np.ndarray]) -> PoseColumns | None:  # fmt: skip
-    """A chunk's bulk messages, found through its message indexes when every channel they
-    list is known, else as a table of equal records, else by walking its records."""
-    buf = _decompress(body)
+def _read_chunk(buf: bytes, state: _Channels, index: dict[int, np.ndarray]) -> list[PoseColumns]:  # fmt: skip
+    """A decompressed chunk's bulk messages, found through its message indexes when every
+    channel they list is known, else as a table of equal records, else by walking its
+    records."""
     u8 = np.frombuffer(buf, np.uint8)
     if index and set(index) <= state.channels:
+        found = {}
         for ch, offsets in index.items():
             if ch in state.others:
                 for off in offsets.tolist():
                     (length,) = struct.unpack_from("<Q", buf, off + 1)
                     state.keep(ch, buf[off : off + 9 + length])
-        bulk = [index[c] for c in index if c in state.targets or c in state.tf]
-        if not bulk:
-            return None
-        return state.extract(u8, np.sort(np.concatenate(bulk)))
+            elif ch in state.bulk and offsets.size:
+                # message indexes are sorted by log time: back to file order if need be
+                found[ch] = offsets if (np.diff(offsets) > 0).all() else np.sort(offsets)
+        return state.extract(u8, found)
     starts = None if state.tf else _uniform_starts(buf, u8, state.targets)
     if starts is None:
         starts = _walk(buf, state)
     if starts.size == 0:
-        return None
-    return state.extract(u8, starts)
+        return []
+    return state.extract(u8, state.by_channel(u8, starts))
 
 
 def _uniform_starts(buf: bytes, u8: np.ndarray, targets: set[int]) -> np.ndarray | None:
@@ -297,9 +335,9 @@ def _walk(buf: bytes, state: _Channels) -> np.ndarray:
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 
 
-def _extract(u8: np.ndarray, starts: np.ndarray, decoder: Callable[..., Any]) -> Any:
+def _extract(u8: np.ndarray, starts: np.ndarray, decoder: Callable[..., Any], *into: Any) -> Any:  # fmt: skip
     """``decoder`` applied to the message records starting at ``starts``."""
     pieces = runs(starts)
     lengths = gather(u8, starts + 1, "<u8", pieces).astype(np.int64)
     log_ns = gather(u8, starts + 15, "<u8", pieces).astype(np.int64)
-    return decoder(u8, starts + _MSG_HEAD, lengths - 22, log_ns)
+    return decoder(u8, starts + _MSG_HEAD, lengths - 22, log_ns, *into)
