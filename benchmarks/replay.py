@@ -15,10 +15,12 @@ written with the ``mcap`` package from CDR records built with numpy (``rosio.pos
   segmented automatically;
 - with ``--rosbags``: reading the ground truth with rosbags message by message instead.
 
-Times are wall clock, with the process's CPU time in brackets (on a machine shared with
-other jobs the wall clock grows with the load, printed first).
+Each read is repeated ``--repeat`` times (3) with a new backend; printed are the median wall
+clock, the median CPU time of the process in brackets (on a machine shared with other jobs
+the wall clock grows with the load, printed first) and every repetition's wall clock (the
+first also imports rosbags and mcap).
 
-Run: ``python benchmarks/replay.py [--minutes 60] [--keep DIR] [--db3] [--rosbags]``
+Run: ``python benchmarks/replay.py [--minutes 60] [--keep DIR] [--repeat 3] [--db3] [--rosbags]``
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ import io
 import json
 import math
 import os
+import statistics
 import tempfile
 import time
 from pathlib import Path
@@ -214,14 +217,21 @@ def _copy_to_db3(mcap: Path, out: Path) -> None:
             w.write(conn, t_ns, raw)
 
 
-def _open(log: Path, trials: list[Trial] | None, **settings: str) -> tuple[ReplayBackend, float, float]:  # fmt: skip
-    """The backend opened on ``log``, the wall-clock and the CPU time of ``open``."""
+def _open(log: Path, trials: list[Trial] | None, repeat: int, **settings: str) -> tuple[ReplayBackend, str]:  # fmt: skip
+    """The backend opened on ``log`` ``repeat`` times (a new backend each time, so the log is
+    read again), and the wall-clock and CPU times of ``open``: the median of the repetitions,
+    then every repetition (the first one also imports rosbags and mcap)."""
     settings = {"log": str(log), **settings} | ({"schedule": trials} if trials else {})
-    backend = ReplayBackend(BackendOptions(plan=None, settings=settings))
-    t, cpu = time.perf_counter(), time.process_time()
-    with contextlib.redirect_stderr(io.StringIO()):  # the printed split
-        backend.open()
-    return backend, time.perf_counter() - t, time.process_time() - cpu
+    walls, cpus = [], []
+    for _ in range(repeat):
+        backend = ReplayBackend(BackendOptions(plan=None, settings=settings))
+        t, cpu = time.perf_counter(), time.process_time()
+        with contextlib.redirect_stderr(io.StringIO()):  # the printed split
+            backend.open()
+        walls.append(time.perf_counter() - t)
+        cpus.append(time.process_time() - cpu)
+    each = " ".join(f"{w:.2f}" for w in walls)
+    return backend, f"{statistics.median(walls):6.2f} s ({statistics.median(cpus):.2f})  [{each}]"
 
 
 def main() -> None:
@@ -230,6 +240,7 @@ def main() -> None:
     ap.add_argument("--keep", type=Path, help="directory to keep (and reuse) the generated bags in")
     ap.add_argument("--db3", action="store_true", help="also time a sqlite3 bag of the recording")
     ap.add_argument("--rosbags", action="store_true", help="also time rosbags message by message")
+    ap.add_argument("--repeat", type=int, default=3, help="repetitions of each timed read (median printed)")  # fmt: skip
     args = ap.parse_args()
     work = args.keep or Path(tempfile.mkdtemp(prefix="isoplan-replay-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -242,21 +253,21 @@ def main() -> None:
             make(path)
             print(f"generated {path.name}: {n:,} poses, {path.stat().st_size / 1e6:.0f} MB in {time.perf_counter() - t:.1f} s")  # fmt: skip
     trials = [_trial(k) for k in range(trials_n)]
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times are wall clock (CPU)")  # fmt: skip
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; times: median wall clock (CPU) of {args.repeat} reads [each read's wall clock]")  # fmt: skip
 
-    backend, dt, cpu = _open(marked, None)
-    print(f"read + segment by markers:       {dt:6.2f} s ({cpu:.2f})  ({n:,} poses, {len(backend.segments)} trials; target <= 1 s)")  # fmt: skip
+    backend, dt = _open(marked, None, args.repeat)
+    print(f"read + segment by markers:         {dt}  ({n:,} poses, {len(backend.segments)} trials; target <= 1 s)")  # fmt: skip
     t = time.perf_counter()
     records = [backend.execute(tr, deadline=60.0) for tr in trials]
     print(f"build {len(records)} trial records:         {time.perf_counter() - t:6.2f} s")
     err = np.nanmax([abs(r.attained[0, 0] - LEG) for r in records])
     assert math.isfinite(err) and err < 1e-3, f"attained poses off by {err}"
 
-    backend, dt, cpu = _open(plain, trials)
-    print(f"read + automatic segmentation:   {dt:6.2f} s ({cpu:.2f})  ({len(backend.segments)} trials; target <= 2 s)")  # fmt: skip
+    backend, dt = _open(plain, trials, args.repeat)
+    print(f"read + automatic segmentation:     {dt}  ({len(backend.segments)} trials; target <= 2 s)")  # fmt: skip
 
-    backend, dt, cpu = _open(tf_bag, None, ground_truth=f"tf:{TF_PARENT}:base_link")
-    print(f"TF chain map -> base_link, markers: {dt:6.2f} s ({cpu:.2f})  ({len(backend.load(tf_bag).ground_truth):,} poses, {len(backend.segments)} trials; target <= 3 s)")  # fmt: skip
+    backend, dt = _open(tf_bag, None, args.repeat, ground_truth=f"tf:{TF_PARENT}:base_link")
+    print(f"TF chain map -> base_link, markers: {dt}  ({len(backend.load(tf_bag).ground_truth):,} poses, {len(backend.segments)} trials; target <= 3 s)")  # fmt: skip
     tf_records = [backend.execute(tr, deadline=60.0) for tr in trials]
     err = np.nanmax([abs(r.attained[0, 0] - LEG) + abs(r.attained[0, 1]) for r in tf_records])
     assert math.isfinite(err) and err < 1e-3, f"TF attained poses off by {err}"
@@ -267,8 +278,8 @@ def main() -> None:
             t = time.perf_counter()
             _copy_to_db3(plain, db3)
             print(f"generated {db3.name} (rosbags writer) in {time.perf_counter() - t:.1f} s")
-        backend, dt, cpu = _open(db3, trials)
-        print(f"db3: read + automatic segm.:     {dt:6.2f} s ({cpu:.2f})  ({len(backend.segments)} trials)")  # fmt: skip
+        backend, dt = _open(db3, trials, args.repeat)
+        print(f"db3: read + automatic segm.:       {dt}  ({len(backend.segments)} trials)")  # fmt: skip
 
     if args.rosbags:
         from rosbags.highlevel import AnyReader

@@ -1,19 +1,24 @@
-"""PoseStamped CDR records decoded in bulk with numpy (the fast paths for large logs).
+"""PoseStamped and TFMessage CDR records decoded in bulk with numpy (the fast paths for
+large logs).
 
 A ``geometry_msgs/msg/PoseStamped`` CDR record (little endian) is: 4-byte encapsulation
 header ``00 01 00 00``, ``stamp.sec`` int32 at 4, ``stamp.nanosec`` uint32 at 8, the
 ``frame_id`` length L (with its NUL) at 12, the characters, padding to 8 bytes (relative
 to the end of the header), then seven float64: position x, y, z, orientation x, y, z, w.
-The frame_id length is read per record, so records of different frame_ids mix freely.
-The first and last record of every batch are checked against a real deserialise
-(rosbags); any surprise raises :class:`FastPathUnavailable` and the caller falls back to
-rosbags.
+
+Records are grouped by size and, within a size, by their string lengths (the layout);
+each layout is a numpy structured dtype laid over the records (a strided view when they
+are equally spaced, else one gather into a table), so every field is read in one pass and
+no Python object is made per record. Every row is checked to have the layout; the first
+and last record of each layout are compared with rosbags' deserialiser (once per layout
+and log when the caller passes a ``verified`` set); any surprise raises
+:class:`FastPathUnavailable` and the caller falls back to rosbags.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from isoplan.backends import rosio
@@ -49,137 +54,144 @@ class PoseColumns:
         )
 
 
-MIN_PIECE = 16
-"""Equally spaced pieces shorter than this on average are read by fancy indexing instead
-(one numpy call beats many small strided copies)."""
-
-Runs = list[tuple[int, int, int]]
-"""Pieces ``(first, stop, step)`` of an offset array that are equally spaced."""
-
-
-def runs(at: np.ndarray) -> Runs:
-    """The equally spaced pieces of the byte offsets ``at`` (a table of equal-size records
-    is one piece; a chunk with a few other messages in between, a few pieces). Neighbouring
-    pieces share their end sample; irregular offsets are one fancy-indexed piece."""
-    if at.size < 2:
-        return [(0, at.size, 0)]
-    d = np.diff(at)
-    begin = [0, *(np.flatnonzero(d[1:] != d[:-1]) + 1).tolist()]
-    if len(begin) > 1 + at.size // MIN_PIECE:
-        return [(0, at.size, 0)]
-    ends = [*begin[1:], d.size]
-    return [(b, e + 1, int(d[b])) for b, e in zip(begin, ends, strict=True)]
-
-
-def gather(u8: np.ndarray, at: np.ndarray, dtype: str, pieces: Runs | None = None) -> np.ndarray:
-    """The little-endian scalars of ``dtype`` starting at byte offsets ``at`` of ``u8``.
-
-    Equally spaced pieces of the offsets (``pieces``, from :func:`runs`) are read through
-    strided views; the rest by fancy indexing.
-    """
-    size = np.dtype(dtype).itemsize
-    out = np.empty(at.size, dtype)
-    for first, stop, step in pieces if pieces is not None else runs(at):
-        n = stop - first
-        if n > 1 and step >= size:
-            out[first:stop] = np.ndarray((n,), dtype=dtype, buffer=u8, offset=int(at[first]), strides=(step,))  # fmt: skip
-        elif n:
-            out[first:stop] = u8[at[first:stop, None] + np.arange(size)].view(dtype)[:, 0]
-    return out
-
-
-def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray) -> PoseColumns:
-    """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified.
-
-    Records of one size are viewed as a structured array (the fields at their offsets, no
-    copy when they are equally spaced) per frame_id length; the planar pose is computed
-    from those fields in one pass per layout.
-    """
-    stamp = np.empty(data.size, np.int64)
-    poses = np.empty((data.size, 3))
-    frame_id = ""
-    for rows, table in size_groups(u8, data, size):
-        for sub, rec in _layouts(table, rows, 12, _pose_dtype):
-            if rec is None:
-                raise FastPathUnavailable(f"PoseStamped records of unexpected size {table.shape[1]}")  # fmt: skip
-            if not (rec["enc"] == CDR_LE).all():
-                raise FastPathUnavailable("not little-endian CDR")
-            sec, nsec = rec["sec"].astype(np.int64), rec["nsec"]
-            stamp[sub] = sec * 1_000_000_000 + nsec
-            poses[sub] = poses_from_quaternions(rec["x"], rec["y"], rec["qx"], rec["qy"], rec["qz"], rec["qw"])  # fmt: skip
-            first = _verify(rec[0])
-            _verify(rec[-1])
-            if isinstance(sub, slice) or sub[0] == 0:  # the layout of the first record
-                frame_id = first
-    return PoseColumns(stamp, log_ns, poses, frame_id)
-
-
 CDR_LE = 0x0100
 """The first two bytes of a little-endian CDR encapsulation header (``00 01``) as ``<u2``."""
 
 
-def _pose_dtype(frame_len: int, size: int) -> np.dtype | None:
-    """The PoseStamped layout of records of ``size`` bytes whose frame_id (with its NUL)
-    has ``frame_len`` bytes; None when the sizes disagree."""
-    base = 4 + (12 + frame_len + 7) // 8 * 8
-    if base + 56 != size:
-        return None
-    names = ["enc", "sec", "nsec", "x", "y", "qx", "qy", "qz", "qw"]
-    offsets = [0, 4, 8, base, base + 8, base + 24, base + 32, base + 40, base + 48]
-    formats = ["<u2", "<i4", "<u4", *["<f8"] * 6]
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})
+def sliding(u8: np.ndarray, dtype: np.dtype | str) -> np.ndarray:
+    """A view of the bytes ``u8`` whose element i is the ``dtype`` value starting at byte i
+    (indexing it with byte offsets gathers values at arbitrary, unaligned offsets)."""
+    dtype = np.dtype(dtype)
+    return np.ndarray((max(u8.size - dtype.itemsize + 1, 0),), dtype, buffer=u8, strides=(1,))
 
 
-def size_groups(u8: np.ndarray, data: np.ndarray, size: np.ndarray) -> list[tuple[slice | np.ndarray, np.ndarray]]:  # fmt: skip
-    """The records at ``data`` grouped by size: (their indexes, an (n, size) uint8 table of
-    them, a strided view when they are equally spaced, else a copy)."""
+def gather(u8: np.ndarray, at: np.ndarray, dtype: str) -> np.ndarray:
+    """The little-endian scalars of ``dtype`` starting at byte offsets ``at`` of ``u8``."""
+    return sliding(u8, dtype)[at]
+
+
+def record_table(u8: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
+    """(n, size) uint8: the records of ``size`` bytes at offsets ``at``, one per row; a
+    strided view of ``u8`` when they are equally spaced, else a gathered copy."""
+    if at.size > 1:
+        step = int(at[1] - at[0])
+        if step >= size and (np.diff(at) == step).all():
+            return np.ndarray((at.size, size), np.uint8, buffer=u8, offset=int(at[0]), strides=(step, 1))  # fmt: skip
+    return sliding(u8, f"V{size}")[at].view(np.uint8).reshape(at.size, size)
+
+
+Rows = slice | np.ndarray
+"""Which of the records given a group holds: all of them (a slice) or their indexes."""
+
+
+def size_groups(u8: np.ndarray, data: np.ndarray, size: np.ndarray) -> list[tuple[Rows, np.ndarray]]:  # fmt: skip
+    """The records at ``data`` grouped by size: (their rows, their :func:`record_table`)."""
     if size.size == 0:
         return []
     if (size == size[0]).all():
         return [(slice(None), record_table(u8, data, int(size[0])))]
-    out: list[tuple[slice | np.ndarray, np.ndarray]] = []
+    out: list[tuple[Rows, np.ndarray]] = []
     for n in np.unique(size).tolist():
         rows = np.flatnonzero(size == n)
         out.append((rows, record_table(u8, data[rows], n)))
     return out
 
 
-Layouts = list[tuple[slice | np.ndarray, np.ndarray | None]]
+Layouts = list[tuple[Rows, np.ndarray | None]]
+DtypeOf = Callable[[np.ndarray, int, int], "np.dtype | None"]
 
 
-def _layouts(table: np.ndarray, rows: slice | np.ndarray, at: int, dtype_of: Any) -> Layouts:
-    """Split equal-size records (``table``, their indexes ``rows``) by the uint32 string
-    length at byte ``at``: (indexes, structured view with ``dtype_of(length, size)``, None
-    where that gives None: records of another layout)."""
+def layouts(table: np.ndarray, rows: Rows, at: int, dtype_of: DtypeOf) -> Layouts:
+    """Equal-size records (``table``, their rows) split by the uint32 string length at byte
+    ``at``: (rows, a structured view with ``dtype_of(records, length, size)``, None where
+    that is None: records of another layout)."""
     n, size = table.shape
     if n == 0:
         return []
     if size < at + 4:
-        raise FastPathUnavailable(f"records of {size} bytes are too short")
+        return [(rows, None)]
     lengths = table[:, at : at + 4].view("<u4")[:, 0]
     values = [int(lengths[0])] if (lengths == lengths[0]).all() else np.unique(lengths).tolist()
     out: Layouts = []
     for length in values:
-        dtype = dtype_of(length, size)
         if len(values) == 1:
-            out.append((rows, None if dtype is None else table.view(dtype)[:, 0]))
-            continue
-        mine = np.flatnonzero(lengths == length)
-        index = mine if isinstance(rows, slice) else rows[mine]
-        out.append((index, None if dtype is None else np.ascontiguousarray(table[mine]).view(dtype)[:, 0]))  # fmt: skip
+            sub, mine = rows, table
+        else:
+            pick = np.flatnonzero(lengths == length)
+            sub = pick if isinstance(rows, slice) else rows[pick]
+            mine = np.ascontiguousarray(table[pick])
+        dtype = dtype_of(mine, length, size)
+        out.append((sub, None if dtype is None else mine.view(dtype)[:, 0]))
     return out
 
 
-def _verify(rec: np.void) -> str:
-    """Compare one decoded record with rosbags' deserialisation; returns its frame_id."""
+def _check(rec: np.ndarray, key: tuple[object, ...], verified: set[tuple[object, ...]] | None, verify: Callable[[np.void], object]) -> None:  # fmt: skip
+    """Encapsulation of every row, and rosbags on the first and last row of the layout
+    ``key`` (unless ``verified`` holds it already)."""
+    if not (rec["enc"] == CDR_LE).all():
+        raise FastPathUnavailable("not little-endian CDR")
+    if verified is not None and key in verified:
+        return
+    verify(rec[0])
+    verify(rec[-1])
+    if verified is not None:
+        verified.add(key)
+
+
+# --- PoseStamped ----------------------------------------------------------------------
+
+
+def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, verified: set[tuple[object, ...]] | None = None, out: PoseColumns | None = None) -> PoseColumns:  # fmt: skip
+    """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified;
+    written into ``out`` (arrays of ``data.size`` rows) when given."""
+    if out is None:
+        out = PoseColumns(np.empty(data.size, np.int64), log_ns, np.empty((data.size, 3)))
+    else:
+        out.log_ns[:] = log_ns
+    for rows, table in size_groups(u8, data, size):
+        for sub, rec in layouts(table, rows, 12, _pose_dtype):
+            if rec is None:
+                raise FastPathUnavailable(f"PoseStamped records of unexpected size {table.shape[1]}")  # fmt: skip
+            _check(rec, ("pose", *table.shape[1:], rec.dtype), verified, _verify)
+            out.stamp_ns[sub] = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nsec"]
+            v = np.array(rec["v"])  # aligned: x, y, z, qx, qy, qz, qw
+            planar = (v[:, 0], v[:, 1], v[:, 3], v[:, 4], v[:, 5], v[:, 6])
+            if isinstance(sub, slice):  # in place
+                poses_from_quaternions(*planar, out=out.poses[sub])
+            else:
+                out.poses[sub] = poses_from_quaternions(*planar)
+    out.frame_id = _frame_id(u8, int(data[0])) if data.size else ""
+    return out
+
+
+def _frame_id(u8: np.ndarray, at: int) -> str:
+    """header.frame_id of the (checked) PoseStamped record at byte ``at``."""
+    (length,) = gather(u8, np.asarray([at + 12]), "<u4").tolist()
+    return bytes(u8[at + 16 : at + 15 + length]).decode()
+
+
+def _pose_dtype(_: np.ndarray, frame_len: int, size: int) -> np.dtype | None:
+    """The PoseStamped layout of records of ``size`` bytes whose frame_id (with its NUL)
+    has ``frame_len`` bytes; None when the sizes disagree."""
+    base = 4 + (12 + frame_len + 7) // 8 * 8
+    if base + 56 != size:
+        return None
+    return np.dtype({"names": ["enc", "sec", "nsec", "v"], "formats": ["<u2", "<i4", "<u4", ("<f8", (7,))], "offsets": [0, 4, 8, base], "itemsize": size})  # fmt: skip
+
+
+def _verify(rec: np.void) -> None:
+    """Compare one decoded record with rosbags' deserialisation."""
     msg = rosio.deserialize(rec.tobytes(), rosio.POSE_STAMPED)
     p, q = msg.pose.position, msg.pose.orientation
-    expected = (rosio.stamp_ns(msg), p.x, p.y, q.x, q.y, q.z, q.w)
-    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *(float(rec[k]) for k in ("x", "y", "qx", "qy", "qz", "qw")))  # fmt: skip
+    expected = (rosio.stamp_ns(msg), p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *rec["v"].tolist())
     if expected != got:
         raise FastPathUnavailable(f"fast path disagrees with rosbags: {got} != {expected}")
-    return str(msg.header.frame_id)
 
+
+# --- TFMessage ------------------------------------------------------------------------
+
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 TfPart = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Samples of one TF edge: header stamps and log times (ns), values (n, 7) tx, ty, tz, qx,
@@ -197,21 +209,16 @@ class TfColumns:
         self.edges.setdefault(pair, []).append(part)
 
 
-TF_MESSAGE = "tf2_msgs/msg/TFMessage"
-
-
-def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, into: TfColumns) -> None:  # fmt: skip
+def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, into: TfColumns, verified: set[tuple[object, ...]] | None = None) -> None:  # fmt: skip
     """Add the TFMessage records at byte offsets ``data`` (lengths ``size``) of ``u8`` to
     ``into``.
 
     A message with one transform (what odometry and localisation publish) is decoded with
-    numpy: records of one size are viewed as a structured array per layout, the fields at
-    their offsets: the sequence length at 4, ``header.stamp``, ``frame_id``,
-    ``child_frame_id`` aligned to 4 and the seven float64 aligned to 8 (relative to the end
-    of the encapsulation header), every row checked to have that layout; frame names are
-    compared as byte columns. Other messages (several transforms: static TF, joint states)
-    are deserialised by rosbags. The first and last record of every layout are checked
-    against rosbags.
+    numpy: the sequence length at 4 (1), ``header.stamp``, ``frame_id``, ``child_frame_id``
+    aligned to 4 and the seven float64 aligned to 8 (relative to the end of the
+    encapsulation header); frame names are compared as byte columns. Other messages
+    (several transforms: static TF) are deserialised by rosbags, after the others of the
+    same call.
     """
     rest: list[np.ndarray] = []
     for rows, table in size_groups(u8, data, size):
@@ -223,76 +230,52 @@ def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.nda
         if not one.all():
             rest.append(index[~one])
             table, index = np.ascontiguousarray(table[one]), index[one]
-        for sub, rec in _layouts(table, index, 16, _tf_dtype_outer(table)):
+        for sub, rec in layouts(table, index, 16, _tf_dtype):
             if rec is None:
                 rest.append(sub)
                 continue
-            if not (rec["enc"] == CDR_LE).all():
-                raise FastPathUnavailable("not little-endian CDR")
             stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nsec"]
-            values = np.column_stack([rec[k] for k in _TF_VALUES])
+            values = np.array(rec["v"])
             for mine, pair in _pairs(rec):
-                _verify_tf(rec[mine][0], pair)
-                _verify_tf(rec[mine][-1], pair)
+                _check(rec[mine], ("tf", rec.dtype, pair), verified, lambda r, p=pair: _verify_tf(r, p))  # fmt: skip
                 into.add(pair, (stamps[mine], log_ns[sub][mine], values[mine]))
-    _append_many(into, u8, data, size, log_ns, np.sort(np.concatenate(rest)) if rest else np.zeros(0, np.int64))  # fmt: skip
+    if rest:
+        _append_many(into, u8, data, size, log_ns, np.sort(np.concatenate(rest)))
 
 
-_TF_VALUES = ("tx", "ty", "tz", "qx", "qy", "qz", "qw")
+def _tf_dtype(records: np.ndarray, l1: int, size: int) -> np.dtype | None:
+    """The layout of one-transform TFMessage ``records`` of ``size`` bytes whose frame_id
+    has ``l1`` bytes; the child_frame_id length is read from the first row and checked on
+    every row (None: not this layout)."""
+    o2 = 4 + (16 + l1 + 3) // 4 * 4
+    if not l1 or o2 + 4 > size:
+        return None
+    l2_all = records[:, o2 : o2 + 4].view("<u4")[:, 0]
+    l2 = int(l2_all[0])
+    o3 = 4 + (o2 + l2 + 7) // 8 * 8
+    if not l2 or o3 + 56 != size or not (l2_all == l2).all():
+        return None
+    names = ["enc", "sec", "nsec", "parent", "child", "v"]
+    formats = ["<u2", "<i4", "<u4", f"V{l1 - 1}", f"V{l2 - 1}", ("<f8", (7,))]
+    return np.dtype({"names": names, "formats": formats, "offsets": [0, 8, 12, 20, o2 + 4, o3], "itemsize": size})  # fmt: skip
 
 
-def _tf_dtype_outer(table: np.ndarray) -> Any:
-    """The layout of one-transform TFMessage records of ``table``'s size, given the
-    frame_id length; the child_frame_id length is read from the first row and checked on
-    every row (None: not this layout, deserialised by rosbags)."""
-
-    def dtype_of(l1: int, size: int) -> np.dtype | None:
-        o2 = 4 + (16 + l1 + 3) // 4 * 4
-        if not l1 or o2 + 4 > size:
-            return None
-        rows = table[:, 16:20].view("<u4")[:, 0] == l1
-        l2_all = table[rows, o2 : o2 + 4].view("<u4")[:, 0]
-        l2 = int(l2_all[0])
-        o3 = 4 + (o2 + l2 + 7) // 8 * 8
-        if not l2 or not (l2_all == l2).all() or o3 + 56 != size:
-            return None
-        names = ["enc", "sec", "nsec", "l2", "parent", "child", *_TF_VALUES]
-        offsets = [0, 8, 12, o2, 20, o2 + 4, *range(o3, o3 + 56, 8)]
-        formats = ["<u2", "<i4", "<u4", "<u4", f"V{l1 - 1}", f"V{l2 - 1}", *["<f8"] * 7]
-        return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": size})  # fmt: skip
-
-    return dtype_of
-
-
-def _pairs(rec: np.ndarray) -> list[tuple[slice | np.ndarray, tuple[str, str]]]:
+def _pairs(rec: np.ndarray) -> list[tuple[Rows, tuple[str, str]]]:
     """The (parent, child) frame pairs of one-transform records: (their rows, the pair)."""
     parent, child = rec["parent"], rec["child"]
+
+    def name(k: int) -> tuple[str, str]:
+        return parent[k].tobytes().decode(), child[k].tobytes().decode()
+
     if (parent == parent[0]).all() and (child == child[0]).all():
-        return [(slice(None), (parent[0].tobytes().decode(), child[0].tobytes().decode()))]
-    out: list[tuple[slice | np.ndarray, tuple[str, str]]] = []
+        return [(slice(None), name(0))]
+    out: list[tuple[Rows, tuple[str, str]]] = []
     left = np.arange(rec.size)
     while left.size:
         same = (parent[left] == parent[left[0]]) & (child[left] == child[left[0]])
-        k = left[0]
-        out.append((left[same], (parent[k].tobytes().decode(), child[k].tobytes().decode())))
+        out.append((left[same], name(int(left[0]))))
         left = left[~same]
     return out
-
-
-def record_table(u8: np.ndarray, at: np.ndarray, size: int) -> np.ndarray:
-    """(n, size) uint8: the records of ``size`` bytes at offsets ``at``, one per row; runs of
-    equally spaced records are copied through strided views, the rest by fancy indexing."""
-    views = []
-    for first, stop, step in runs(at):
-        n = stop - first
-        if n > 1 and step >= size:
-            views.append(np.ndarray((n, size), np.uint8, buffer=u8, offset=int(at[first]), strides=(step, 1)))  # fmt: skip
-        else:
-            views.append(u8[at[first:stop, None] + np.arange(size)])
-    if len(views) == 1:
-        return views[0]
-    # neighbouring pieces share their end sample: drop the duplicate rows
-    return np.concatenate([views[0], *(v[1:] for v in views[1:])])
 
 
 def _verify_tf(rec: np.void, pair: tuple[str, str]) -> None:
@@ -300,7 +283,7 @@ def _verify_tf(rec: np.void, pair: tuple[str, str]) -> None:
     (tf,) = rosio.deserialize(rec.tobytes(), TF_MESSAGE).transforms
     t, q = tf.transform.translation, tf.transform.rotation
     expected = (rosio.stamp_ns(tf), tf.header.frame_id, tf.child_frame_id, t.x, t.y, t.z, q.x, q.y, q.z, q.w)  # fmt: skip
-    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *pair, *(float(rec[k]) for k in _TF_VALUES))  # fmt: skip
+    got = (int(rec["sec"]) * 1_000_000_000 + int(rec["nsec"]), *pair, *rec["v"].tolist())
     if expected != got:
         raise FastPathUnavailable(f"TF fast path disagrees with rosbags: {got} != {expected}")
 

@@ -19,33 +19,41 @@ def clean_track(track: Track, label: str) -> tuple[Track, list[str]]:
     """Return ``track`` sorted by time without invalid rows or duplicate stamps, plus notes."""
     notes: list[str] = []
     t, poses = track.t_ns, track.poses
-    valid = np.isfinite(poses).all(axis=1)
-    if not valid.all():
+    if not np.isfinite(poses).all():
+        valid = np.isfinite(poses).all(axis=1)
         notes.append(f"{label}: dropped {int((~valid).sum())} samples without a valid pose")
         t, poses = t[valid], poses[valid]
-    if t.size > 1 and (np.diff(t) < 0).any():
-        notes.append(f"{label}: sorted {int((np.diff(t) < 0).sum())} out-of-order time stamps")
+    if t.size > 1 and (back := t[1:] < t[:-1]).any():
+        notes.append(f"{label}: sorted {int(back.sum())} out-of-order time stamps")
         order = np.argsort(t, kind="stable")
         t, poses = t[order], poses[order]
-    if t.size > 1:
-        dup = np.concatenate(([False], np.diff(t) == 0))
-        if dup.any():
-            differing = int(
-                (np.abs(poses[dup] - poses[np.flatnonzero(dup) - 1]) > 0).any(axis=1).sum()
-            )
-            notes.append(
-                f"{label}: dropped {int(dup.sum())} samples with a duplicate time stamp "
-                f"({differing} of them with a different pose; the first one is kept)"
-            )
-            t, poses = t[~dup], poses[~dup]
+    if t.size > 1 and (t[1:] == t[:-1]).any():
+        dup = np.concatenate(([False], t[1:] == t[:-1]))
+        differing = int((np.abs(poses[dup] - poses[np.flatnonzero(dup) - 1]) > 0).any(axis=1).sum())  # fmt: skip
+        notes.append(
+            f"{label}: dropped {int(dup.sum())} samples with a duplicate time stamp "
+            f"({differing} of them with a different pose; the first one is kept)"
+        )
+        t, poses = t[~dup], poses[~dup]
     return track.with_samples(t, poses), notes
 
 
 def poses_from_quaternions(
-    x: np.ndarray, y: np.ndarray, qx: np.ndarray, qy: np.ndarray, qz: np.ndarray, qw: np.ndarray
+    x: np.ndarray,
+    y: np.ndarray,
+    qx: np.ndarray,
+    qy: np.ndarray,
+    qz: np.ndarray,
+    qw: np.ndarray,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(N, 3) x, y, theta_deg; NaN heading where the quaternion is all zero (dropped later)."""
+    """(N, 3) x, y, theta_deg (into ``out`` when given); NaN heading where the quaternion
+    is all zero (dropped later)."""
     theta = np.asarray(yaw_from_quaternion(qx, qy, qz, qw), dtype=np.float64)
     zero = (qx == 0) & (qy == 0) & (qz == 0) & (qw == 0)
-    theta = np.where(zero, np.nan, theta)
-    return np.column_stack([x, y, theta]).astype(np.float64, copy=False)
+    if out is None:
+        out = np.empty((np.shape(theta)[0], 3))
+    out[:, 0], out[:, 1], out[:, 2] = x, y, theta
+    if zero.any():
+        out[zero, 2] = np.nan
+    return out

@@ -29,7 +29,6 @@ from isoplan.backends.logs.cdr_poses import (
     decode,
     decode_tf,
     gather,
-    runs,
 )
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -121,6 +120,7 @@ def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumn
             steps.append((op, pos))
         pos = body + length
     parts: list[PoseColumns] = []
+    state.preallocate(steps)
     chunks = _prefetched(_decompress, [item[0] for op, item in steps if op == OP_CHUNK])
     with closing(chunks):
         for op, item in steps:
@@ -138,7 +138,7 @@ def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumn
     if loose:
         u8 = np.frombuffer(bytes(buf), np.uint8)
         parts += state.extract(u8, state.by_channel(u8, np.asarray(loose, np.int64)))
-    return parts
+    return [*state.filled(), *parts]
 
 
 PREFETCH = 4
@@ -181,6 +181,10 @@ class _Channels:
         self.targets: set[int] = set()
         self.tf: dict[int, str] = {}
         self.others: dict[int, str] = {}
+        self.verified: set[tuple[object, ...]] = set()
+        """Record layouts already compared with rosbags (first and last record)."""
+        self.out: PoseColumns | None = None
+        self.cursor = 0
 
     def register(self, op: int, body: bytes) -> None:
         from mcap.records import Channel, Schema
@@ -221,7 +225,7 @@ class _Channels:
         """The message records at ``starts`` (bulk channels only) by channel id."""
         if len(self.bulk) == 1:
             return {next(iter(self.bulk)): starts}
-        channel = gather(u8, starts + 9, "<u2", runs(starts))
+        channel = gather(u8, starts + 9, "<u2")
         return {ch: mine for ch in self.bulk if (mine := starts[channel == ch]).size}
 
     def extract(self, u8: np.ndarray, found: dict[int, np.ndarray]) -> list[PoseColumns]:
@@ -229,12 +233,43 @@ class _Channels:
         channels into ``tf_parts``; the pose topic's records are returned."""
         for ch, starts in found.items():
             if ch in self.tf:
-                _extract(u8, starts, decode_tf, self.tf_parts[self.tf[ch]])
+                _extract(u8, starts, decode_tf, self.tf_parts[self.tf[ch]], self.verified)
         mine = [found[ch] for ch in found if ch in self.targets]
         if not mine:
             return []
         starts = mine[0] if len(mine) == 1 else np.sort(np.concatenate(mine))
-        return [_extract(u8, starts, decode)]
+        if self.out is None:
+            return [_extract(u8, starts, decode, self.verified)]
+        at, n = self.cursor, starts.size
+        if at + n > self.out.stamp_ns.size:
+            raise FastPathUnavailable("the message indexes list fewer poses than the chunks hold")
+        view = PoseColumns(self.out.stamp_ns[at : at + n], self.out.log_ns[at : at + n], self.out.poses[at : at + n])  # fmt: skip
+        frame_id = _extract(u8, starts, decode, self.verified, view).frame_id
+        self.out.frame_id = self.out.frame_id if at else frame_id
+        self.cursor += n
+        return []
+
+    def preallocate(self, steps: list[tuple[int, Any]]) -> None:
+        """When every chunk of a file is read through message indexes that list all its
+        channels (known from the summary) and no pose lies outside chunks, the pose topic's
+        arrays are allocated once, at the size the indexes give, and filled chunk by chunk."""
+        chunks = [item[1] for op, item in steps if op == OP_CHUNK]
+        if not self.targets or not chunks or any(op == OP_MESSAGE for op, _ in steps):
+            return
+        if not all(index and set(index) <= self.channels for index in chunks):
+            return
+        n = sum(index[ch].size for index in chunks for ch in self.targets if ch in index)
+        self.out = PoseColumns(np.empty(n, np.int64), np.empty(n, np.int64), np.empty((n, 3)))
+        self.cursor = 0
+
+    def filled(self) -> list[PoseColumns]:
+        """The preallocated pose arrays (none if not used), checked to be full."""
+        out, self.out = self.out, None
+        if out is None:
+            return []
+        if self.cursor != out.stamp_ns.size:
+            raise FastPathUnavailable("the message indexes list more poses than the chunks hold")
+        return [out]
 
 
 def _decompress(body: bytes) -> bytes:
@@ -335,9 +370,8 @@ def _walk(buf: bytes, state: _Channels) -> np.ndarray:
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 
 
-def _extract(u8: np.ndarray, starts: np.ndarray, decoder: Callable[..., Any], *into: Any) -> Any:  # fmt: skip
+def _extract(u8: np.ndarray, starts: np.ndarray, decoder: Callable[..., Any], *args: Any) -> Any:  # fmt: skip
     """``decoder`` applied to the message records starting at ``starts``."""
-    pieces = runs(starts)
-    lengths = gather(u8, starts + 1, "<u8", pieces).astype(np.int64)
-    log_ns = gather(u8, starts + 15, "<u8", pieces).astype(np.int64)
-    return decoder(u8, starts + _MSG_HEAD, lengths - 22, log_ns, *into)
+    lengths = gather(u8, starts + 1, "<u8").astype(np.int64)
+    log_ns = gather(u8, starts + 15, "<u8").astype(np.int64)
+    return decoder(u8, starts + _MSG_HEAD, lengths - 22, log_ns, *args)
