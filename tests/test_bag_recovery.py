@@ -202,3 +202,44 @@ def test_replay_of_a_killed_and_resumed_run_uses_every_trial(tmp_path: Path) -> 
     # every trial replays (the fake's records have no standstill, so no pose result: exit 4)
     assert replay.returncode in (0, 4), replay.stdout + replay.stderr
     assert "run completed: 12 completed" in replay.stdout
+
+
+def test_replaying_a_recovered_bag_says_so_once_on_the_terminal(tmp_path: Path, capsys) -> None:  # fmt: skip
+    """The recovery note is in every record's notes, and printed once on stderr."""
+    from isoplan.runner.bag import RunBag
+    from isoplan.runner.outcomes import Outcome, TrialResult
+
+    path = tmp_path / "run.mcap"
+    bag = RunBag(path, "2026-12-14T10:00:00Z")
+    trials = make_schedule(3)
+    for t in trials:
+        bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
+    bag.close()
+    full = path.read_bytes()
+    path.write_bytes(full[: len(full) - 3000])  # the summary and footer are gone
+    recovered = scan(path)
+    assert recovered.truncated and recovered.messages > 0
+    backend = ReplayBackend(BackendOptions(plan=None, settings={"log": str(path)}))
+    backend.open()
+    records = [backend.execute(t, deadline=10.0) for t in trials]
+    err = capsys.readouterr().err
+    line = f"recovered {recovered.messages} messages from {recovered.chunks} complete chunks"
+    assert err.count(line) == 1 and err.count("warning:") == 1, err
+    assert f"warning: {path}: MCAP cut short" in err
+    assert all(any(line in n for n in r.extras["replay"]["notes"]) for r in records)
+    ReplayBackend(BackendOptions(plan=None, settings={"log": str(tmp_path)})).open()  # a directory
+    assert capsys.readouterr().err.count(line) == 1
+    backend.close()
+
+
+def test_a_complete_bag_prints_no_warning(tmp_path: Path, capsys) -> None:
+    from isoplan.runner.bag import RunBag
+    from isoplan.runner.outcomes import Outcome, TrialResult
+
+    path = tmp_path / "run.mcap"
+    bag = RunBag(path, "2026-12-14T10:00:00Z")
+    t = make_schedule(1)[0]
+    bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
+    bag.close()
+    ReplayBackend(BackendOptions(plan=None, settings={"log": str(path)})).open()
+    assert capsys.readouterr().err == ""

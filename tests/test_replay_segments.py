@@ -87,6 +87,48 @@ def test_segments_shows_both_sides_when_the_schedule_disagrees(tmp_path: Path, p
     assert "3 segments found for 4 scheduled trials" in err and "no departure from its P0" in err
 
 
+def _cut_mcap(tum: Path, path: Path) -> Path:
+    """The TUM recording as a PoseStamped MCAP (small zstd chunks) whose writer was killed
+    after its last chunk: no summary, no footer."""
+    import struct
+
+    from isoplan.backends import rosio
+    from isoplan.backends.logs.tum import read_tum
+    from mcap.writer import CompressionType, Writer
+
+    track = read_tum(tum)
+    cdr = rosio.pose_stamped_records(track.t_ns, np.column_stack([np.zeros(len(track)), track.poses]), "mocap")  # fmt: skip
+    with path.open("wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD, chunk_size=64 * 1024)
+        w.start(profile="ros2", library="test")
+        msgdef = rosio.typestore().generate_msgdef(rosio.POSE_STAMPED, ros_version=2)[0]
+        sid = w.register_schema(name=rosio.POSE_STAMPED, encoding="ros2msg", data=msgdef.encode())
+        ch = w.register_channel(
+            topic="/isoplan/ground_truth", message_encoding="cdr", schema_id=sid
+        )
+        for t_ns, raw in zip(track.t_ns.tolist(), cdr, strict=True):
+            w.add_message(ch, log_time=t_ns, data=raw.tobytes(), publish_time=t_ns)
+        w.finish()
+    data = path.read_bytes()
+    (summary_start,) = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)
+    path.write_bytes(data[:summary_start])
+    return path
+
+
+def test_segments_of_a_recovered_bag_say_so_once(tmp_path: Path, plan: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
+    from isoplan.backends.logs.mcap_recover import scan
+
+    cut = _cut_mcap(_recording(tmp_path / "session.txt", 4), tmp_path / "cut.mcap")
+    recovered = scan(cut)
+    assert recovered.truncated and recovered.chunks > 1
+    assert main(["segments", str(cut), "--plan", str(plan)]) == 0
+    captured = capsys.readouterr()
+    assert "4 of 4 scheduled trials found" in captured.out
+    line = f"warning: {cut}: MCAP cut short (no footer: the file ends after its last complete record); recovered {recovered.messages} messages from {recovered.chunks} complete chunks"  # fmt: skip
+    assert captured.err.count(line) == 1 and captured.err.count("warning:") == 1, captured.err
+    assert "cut short" not in captured.out  # said once, on stderr
+
+
 def test_segments_bad_inputs_are_clear(tmp_path: Path, plan: Path, capsys: pytest.CaptureFixture[str]) -> None:  # fmt: skip
     assert main(["segments", str(tmp_path / "nope.txt"), "--plan", str(plan)]) == 2
     assert "does not exist" in capsys.readouterr().err

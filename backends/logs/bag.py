@@ -92,6 +92,7 @@ def read_bag(path: Path, topics: BagTopics) -> Recording:
             rec = read_bag(copy, topics)
         rec.source = str(path)
         rec.notes.append(recovery.describe())
+        rec.warnings.append(f"{recovery.describe()}; replaying what was recovered")
         return rec
     try:
         return _read(reader, path, topics)

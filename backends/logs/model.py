@@ -77,6 +77,9 @@ class Recording:
     """Condition key (``temperature_degC``, ...) -> its samples."""
     topics: dict[str, str] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    """Notes the user must also see on the terminal when the log is read (a bag recovered
+    from a file cut short)."""
 
     @property
     def isoplan_bag(self) -> bool:

@@ -14,6 +14,9 @@ time outside an edge's recorded span is dropped (``tf2`` refuses to extrapolate)
 
 from __future__ import annotations
 
+import functools
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -37,6 +40,16 @@ class Edge:
     xyz: np.ndarray
     q: np.ndarray
     static: bool
+
+    @functools.cached_property
+    def yaw(self) -> np.ndarray:
+        """Rotation about z of each sample (rad), for a planar chain (quaternion x, y ~ 0)."""
+        return 2.0 * np.arctan2(self.q[:, 2], self.q[:, 3])
+
+    @functools.cached_property
+    def unit_q(self) -> np.ndarray:
+        """The quaternions normalised."""
+        return self.q / np.linalg.norm(self.q, axis=1, keepdims=True)
 
 
 @dataclass
@@ -108,27 +121,58 @@ def compose(tree: TfTree, parent: str, child: str, notes: list[str]) -> Track:
             f"{tree.source}: the TF chain {parent} -> {child} is static: no trajectory"
         )
     clock = max(dynamic, key=lambda e: e.t_ns.size)
-    t = clock.t_ns
-    valid = np.ones(t.size, bool)
+    t = clock.t_ns  # sorted, without duplicates (TfTree.edges)
+    first, stop = 0, t.size  # inside every dynamic edge's span: one range of the sorted t
     for e in dynamic:
-        valid &= (t >= e.t_ns[0]) & (t <= e.t_ns[-1])
-    if not valid.all():
+        first = max(first, int(np.searchsorted(t, e.t_ns[0], side="left")))
+        stop = min(stop, int(np.searchsorted(t, e.t_ns[-1], side="right")))
+    stop = max(stop, first)
+    if stop - first < t.size:
         notes.append(
-            f"TF {parent} -> {child}: dropped {int((~valid).sum())} of {t.size} sample times "
+            f"TF {parent} -> {child}: dropped {t.size - (stop - first)} of {t.size} sample times "
             f"outside the recorded span of an edge (no extrapolation, as in tf2)"
         )
-        t = t[valid]
-    if all(np.abs(e.q[:, :2]).max() < PLANAR_EPS for e in chain):
-        poses = _planar_chain(down, up, t, clock, valid)
-    else:
-        xyz_c, q_c = _along(down, t)
-        xyz_p, q_p = _along(up, t)
+    t = t[first:stop]
+    planar = all(np.abs(e.q[:, :2]).max() < PLANAR_EPS for e in chain)
+
+    def block(a: int, b: int) -> np.ndarray:
+        if planar:
+            return _planar_chain(down, up, t[a:b], clock, slice(first + a, first + b))
+        xyz_c, q_c = _along(down, t[a:b])
+        xyz_p, q_p = _along(up, t[a:b])
         inv_q = q_p * np.array([-1.0, -1.0, -1.0, 1.0])
         xyz = _rotate(inv_q, xyz_c - xyz_p)
         q = _qmul(inv_q, q_c)
-        poses = poses_from_quaternions(xyz[:, 0], xyz[:, 1], q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+        return poses_from_quaternions(xyz[:, 0], xyz[:, 1], q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+
+    poses = _blocks(block, t.size)
     path = [*ancestors_parent[: ancestors_parent.index(common) + 1], *ancestors_child[: ancestors_child.index(common)][::-1]]  # fmt: skip
     return Track(t, poses, parent, frames=tuple(path))
+
+
+BLOCK = 1 << 16
+"""Sample times composed together: every edge is evaluated and the chain composed block by
+block (elementwise, so the result does not depend on the blocks), the temporaries staying
+in the processor's caches, the blocks shared between threads (numpy releases the GIL)."""
+
+
+def _blocks(rows_of: Callable[[int, int], np.ndarray], n: int) -> np.ndarray:
+    """(n, 3) rows, ``rows_of(a, b)`` giving rows a..b, computed in blocks of ``BLOCK``."""
+    out = np.empty((n, 3))
+    bounds = [(a, min(a + BLOCK, n)) for a in range(0, n, BLOCK)]
+
+    def fill(ab: tuple[int, int]) -> None:
+        out[ab[0] : ab[1]] = rows_of(*ab)
+
+    if len(bounds) < 2:
+        for ab in bounds:
+            fill(ab)
+        return out
+    from concurrent.futures import ThreadPoolExecutor
+
+    with ThreadPoolExecutor(min(len(bounds), os.cpu_count() or 1, 4), thread_name_prefix="isoplan-tf") as pool:  # fmt: skip
+        list(pool.map(fill, bounds))
+    return out
 
 
 PLANAR_EPS = 1e-12
@@ -136,9 +180,9 @@ PLANAR_EPS = 1e-12
 map, odom and base frames) and is composed in the plane, exactly and much faster."""
 
 
-def _planar_chain(down: list[Edge], up: list[Edge], t: np.ndarray, clock: Edge, own: np.ndarray) -> np.ndarray:  # fmt: skip
+def _planar_chain(down: list[Edge], up: list[Edge], t: np.ndarray, clock: Edge, own: slice) -> np.ndarray:  # fmt: skip
     """(n, 3) x, y, theta_deg of the chain (``up`` walked backwards), in the plane; the
-    ``clock`` edge is taken at its own samples ``own`` (a mask of its stamps)."""
+    ``clock`` edge is taken at its own samples ``own`` (the range of its stamps ``t``)."""
 
     def along(chain: list[Edge]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         zero = np.zeros(t.size)
@@ -165,7 +209,7 @@ def _planar_chain(down: list[Edge], up: list[Edge], t: np.ndarray, clock: Edge, 
     return np.column_stack([c * dx + s * dy, -s * dx + c * dy, theta])
 
 
-def _planar_at(e: Edge, t: np.ndarray, own: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def _planar_at(e: Edge, t: np.ndarray, own: slice | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
     """Edge ``e`` at times ``t`` in the plane: x, y linear, yaw along the shorter arc (what
     slerp does for rotations about z); at its own samples ``own`` when given."""
     if e.static or e.t_ns.size == 1:
@@ -178,7 +222,7 @@ def _planar_at(e: Edge, t: np.ndarray, own: np.ndarray | None = None) -> tuple[n
     hi = np.clip(np.searchsorted(e.t_ns, t, side="left"), 1, e.t_ns.size - 1)
     lo = hi - 1
     f = np.clip((t - e.t_ns[lo]) / (e.t_ns[hi] - e.t_ns[lo]).astype(float), 0.0, 1.0)
-    yaw = 2.0 * np.arctan2(e.q[:, 2], e.q[:, 3])
+    yaw = e.yaw
     turn = (yaw[hi] - yaw[lo] + np.pi) % (2 * np.pi) - np.pi
     x = e.xyz[lo, 0] + f * (e.xyz[hi, 0] - e.xyz[lo, 0])
     y = e.xyz[lo, 1] + f * (e.xyz[hi, 1] - e.xyz[lo, 1])
@@ -212,7 +256,7 @@ def _along(chain: list[Edge], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _at(e: Edge, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Edge ``e`` at times ``t`` (inside its span): linear translation, slerp rotation."""
-    q = e.q / np.linalg.norm(e.q, axis=1, keepdims=True)
+    q = e.unit_q
     if e.static or e.t_ns.size == 1:
         return np.broadcast_to(e.xyz[0], (t.size, 3)), np.broadcast_to(q[0], (t.size, 4))
     hi = np.clip(np.searchsorted(e.t_ns, t, side="left"), 1, e.t_ns.size - 1)

@@ -47,10 +47,13 @@ class ReplayBackend(Backend):
         self._cache: dict[Path, Recording] = {}
 
     def load(self, path: Path) -> Recording:
-        """Read (once) and clean one log file or bag."""
+        """Read (once) and clean one log file or bag; its warnings (a recovered bag) are
+        printed on stderr when it is read."""
         key = path.resolve()
         if key not in self._cache:
             rec = read_log(key, bag_topics(self.profile))
+            for text in rec.warnings:
+                print(f"warning: {text}", file=sys.stderr)
             self._cache[key] = to_facility(rec, self.profile.ground_truth_from_facility)
         return self._cache[key]
 
