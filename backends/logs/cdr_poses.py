@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from isoplan.backends import rosio
 from isoplan.backends.logs.clean import poses_from_quaternions
+from isoplan.spec.errors import BackendProtocolError
 
 
 class FastPathUnavailable(Exception):
@@ -125,15 +126,26 @@ def layouts(table: np.ndarray, rows: Rows, at: int, dtype_of: DtypeOf) -> Layout
     return out
 
 
-def _check(rec: np.ndarray, key: tuple[object, ...], verified: set[tuple[object, ...]] | None, verify: Callable[[np.void], object]) -> None:  # fmt: skip
-    """Encapsulation of every row, and rosbags on the first and last row of the layout
-    ``key`` (unless ``verified`` holds it already)."""
-    if not (rec["enc"] == CDR_LE).all():
+def _little_endian(u8: np.ndarray, data: np.ndarray) -> None:
+    """The first record's encapsulation (every row is checked with its layout)."""
+    if data.size and gather(u8, data[:1], "<u2")[0] != CDR_LE:
+        raise FastPathUnavailable("not little-endian CDR")
+
+
+def _check(rec: np.ndarray, key: tuple[object, ...], verified: set[tuple[object, ...]] | None, verify: Callable[[np.void], object], pick: Rows = slice(None)) -> None:  # fmt: skip
+    """Encapsulation of every row ``pick`` of ``rec``, and rosbags on the first and last of
+    them for the layout ``key`` (unless ``verified`` holds it already). ``rec`` is a view
+    of the records (a copy would not keep the bytes between its fields)."""
+    if not (rec["enc"][pick] == CDR_LE).all():
         raise FastPathUnavailable("not little-endian CDR")
     if verified is not None and key in verified:
         return
-    verify(rec[0])
-    verify(rec[-1])
+    index = np.arange(rec.size)[pick]
+    for i in {int(index[0]), int(index[-1])}:
+        try:
+            verify(rec[i])
+        except BackendProtocolError as exc:
+            raise FastPathUnavailable(f"rosbags cannot read a record the fast path decoded: {exc}") from exc  # fmt: skip
     if verified is not None:
         verified.add(key)
 
@@ -144,6 +156,7 @@ def _check(rec: np.ndarray, key: tuple[object, ...], verified: set[tuple[object,
 def decode(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.ndarray, verified: set[tuple[object, ...]] | None = None, out: PoseColumns | None = None) -> PoseColumns:  # fmt: skip
     """PoseStamped records at byte offsets ``data`` (lengths ``size``) of ``u8``, verified;
     written into ``out`` (arrays of ``data.size`` rows) when given."""
+    _little_endian(u8, data)
     if out is None:
         out = PoseColumns(np.empty(data.size, np.int64), log_ns, np.empty((data.size, 3)))
     else:
@@ -220,6 +233,7 @@ def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.nda
     (several transforms: static TF) are deserialised by rosbags, after the others of the
     same call.
     """
+    _little_endian(u8, data)
     rest: list[np.ndarray] = []
     for rows, table in size_groups(u8, data, size):
         index = np.arange(data.size)[rows]
@@ -237,7 +251,7 @@ def decode_tf(u8: np.ndarray, data: np.ndarray, size: np.ndarray, log_ns: np.nda
             stamps = rec["sec"].astype(np.int64) * 1_000_000_000 + rec["nsec"]
             values = np.array(rec["v"])
             for mine, pair in _pairs(rec):
-                _check(rec[mine], ("tf", rec.dtype, pair), verified, lambda r, p=pair: _verify_tf(r, p))  # fmt: skip
+                _check(rec, ("tf", rec.dtype, pair), verified, lambda r, p=pair: _verify_tf(r, p), mine)  # fmt: skip
                 into.add(pair, (stamps[mine], log_ns[sub][mine], values[mine]))
     if rest:
         _append_many(into, u8, data, size, log_ns, np.sort(np.concatenate(rest)))
