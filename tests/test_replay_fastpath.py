@@ -214,3 +214,25 @@ def test_an_unknown_layout_falls_back_to_rosbags_with_a_note(tmp_path: Path, mon
         rec.ground_truth.poses[:, 2] - np.degrees(np.arange(500) / 100) + 180.0
     ) % 360.0 - 180.0
     np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
+
+
+def test_lost_tracking_frames_are_dropped_alike(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:  # fmt: skip
+    """All-zero quaternions (a motion-capture system that lost the body), a 180° yaw (qw
+    exactly 0, a valid pose) and a non-unit quaternion: the bulk decoder and rosbags agree
+    on what is dropped and on every heading."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    ts = rosio.typestore()
+    with Writer(tmp_path / "bag", version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        pose = w.add_connection(POSE, rosio.POSE_STAMPED, typestore=ts)
+        for i in range(2000):
+            t = 1_700_000_000_000_000_000 + i * 10_000_000
+            q = [(0.0, 0.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.6, 1.6)][i % 3] if i % 7 == 0 else (0.0, 0.0, np.sin(i / 300), np.cos(i / 300))  # fmt: skip
+            w.write(pose, t, ts.serialize_cdr(_pose(ts, t, "w", np.array([0.01 * i, 0.5, 0.0, *q])), rosio.POSE_STAMPED))  # fmt: skip
+    topics = BagTopics(ground_truth=(POSE,))
+    fast = read_log(tmp_path / "bag", topics)
+    _same(fast, _general(tmp_path / "bag", topics, monkeypatch))
+    lost = len([i for i in range(2000) if i % 7 == 0 and i % 3 == 0])
+    assert len(fast.ground_truth) == 2000 - lost
+    assert any(f"dropped {lost} samples without a valid pose" in n for n in fast.notes)
+    assert 180.0 in np.abs(fast.ground_truth.poses[:, 2])

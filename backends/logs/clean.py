@@ -50,10 +50,10 @@ def poses_from_quaternions(
     """(N, 3) x, y, theta_deg (into ``out`` when given); NaN heading where the quaternion
     is all zero (dropped later)."""
     theta = np.asarray(yaw_from_quaternion(qx, qy, qz, qw), dtype=np.float64)
-    zero = (qx == 0) & (qy == 0) & (qz == 0) & (qw == 0)
     if out is None:
         out = np.empty((np.shape(theta)[0], 3))
     out[:, 0], out[:, 1], out[:, 2] = x, y, theta
-    if zero.any():
+    if not (qw != 0).all():  # only then can a quaternion be all zero
+        zero = (qx == 0) & (qy == 0) & (qz == 0) & (qw == 0)
         out[zero, 2] = np.nan
     return out

@@ -1,11 +1,13 @@
-"""Fast path: PoseStamped topics of MCAP files read straight from the chunks with numpy.
+"""Fast path: PoseStamped and TFMessage topics of MCAP files read straight from the chunks
+with numpy (docs/replay.md, "Fast paths for large logs").
 
-Chunks are decompressed (zstd, lz4 or none); a chunk holding only equal-size messages of
-the topic is a table (one numpy check), otherwise a Python walk over the record headers
-finds the topic's messages. The CDR fields are then decoded in bulk per chunk by
-:mod:`isoplan.backends.logs.cdr_poses` (verified against rosbags). Any surprise raises
-``FastPathUnavailable`` and the caller falls back to rosbags. Measured: 3.6 M poses read
-and segmented in about 3 s (benchmarks/replay.py).
+The top-level records are listed first; chunks are decompressed (zstd, lz4 or none) in a
+second thread a few ahead of the one decoded. A chunk's messages of the bulk topics are
+found through its message indexes, else as a table of equal-size messages, else by a walk
+over the record headers; their CDR fields are decoded in bulk per chunk by
+:mod:`isoplan.backends.logs.cdr_poses` (verified against rosbags), the poses into arrays
+allocated once from the indexes' counts. Any surprise raises ``FastPathUnavailable`` and
+the caller falls back to rosbags. Measured by benchmarks/replay.py.
 """
 
 from __future__ import annotations
