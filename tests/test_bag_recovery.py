@@ -53,6 +53,21 @@ def long_record(trial):  # type: ignore[no-untyped-def]
     return rec
 
 
+def write_cut_bag(path: Path, trials: list, cut: int) -> bytes:  # type: ignore[type-arg]
+    """A run bag of ``trials`` (long records) with its last ``cut`` bytes (summary and
+    footer) removed; returns the complete file's bytes."""
+    from isoplan.runner.bag import RunBag
+    from isoplan.runner.outcomes import Outcome, TrialResult
+
+    bag = RunBag(path, "2026-12-14T10:00:00Z")
+    for t in trials:
+        bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
+    bag.close()
+    full = path.read_bytes()
+    path.write_bytes(full[: len(full) - cut])
+    return full
+
+
 def complete_trials(path: Path) -> list[str]:
     """Trial ids with both markers in the readable part (what ``isoplan bag info`` lists)."""
     return [t["trial_id"] for t in inspect(path)["trials"] if t.get("complete")]
@@ -146,18 +161,11 @@ def test_a_finished_bag_cut_at_random_bytes(tmp_path: Path) -> None:
 
 
 def test_bag_repair_rewrites_a_valid_mcap_and_keeps_the_original(tmp_path: Path, capsys) -> None:
-    from isoplan.runner.bag import RunBag
-    from isoplan.runner.outcomes import Outcome, TrialResult
     from mcap.reader import make_reader
     from rosbags.highlevel import AnyReader
 
     path = tmp_path / "run.mcap"
-    bag = RunBag(path, "2026-12-14T10:00:00Z")
-    for t in make_schedule(3):
-        bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
-    bag.close()
-    full = path.read_bytes()
-    path.write_bytes(full[: len(full) - 3000])  # the summary and footer are gone
+    full = write_cut_bag(path, make_schedule(3), 3000)  # the summary and footer are gone
     before = scan(path)
     assert before.truncated and before.messages > 0
     real = main
@@ -206,17 +214,9 @@ def test_replay_of_a_killed_and_resumed_run_uses_every_trial(tmp_path: Path) -> 
 
 def test_replaying_a_recovered_bag_says_so_once_on_the_terminal(tmp_path: Path, capsys) -> None:  # fmt: skip
     """The recovery note is in every record's notes, and printed once on stderr."""
-    from isoplan.runner.bag import RunBag
-    from isoplan.runner.outcomes import Outcome, TrialResult
-
     path = tmp_path / "run.mcap"
-    bag = RunBag(path, "2026-12-14T10:00:00Z")
     trials = make_schedule(3)
-    for t in trials:
-        bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
-    bag.close()
-    full = path.read_bytes()
-    path.write_bytes(full[: len(full) - 3000])  # the summary and footer are gone
+    write_cut_bag(path, trials, 3000)  # the summary and footer are gone
     recovered = scan(path)
     assert recovered.truncated and recovered.messages > 0
     backend = ReplayBackend(BackendOptions(plan=None, settings={"log": str(path)}))
@@ -233,13 +233,7 @@ def test_replaying_a_recovered_bag_says_so_once_on_the_terminal(tmp_path: Path, 
 
 
 def test_a_complete_bag_prints_no_warning(tmp_path: Path, capsys) -> None:
-    from isoplan.runner.bag import RunBag
-    from isoplan.runner.outcomes import Outcome, TrialResult
-
     path = tmp_path / "run.mcap"
-    bag = RunBag(path, "2026-12-14T10:00:00Z")
-    t = make_schedule(1)[0]
-    bag.write_trial(TrialResult(t, Outcome.COMPLETED, "", "2026-12-14T10:00:01Z", "2026-12-14T10:00:02Z", long_record(t)))  # fmt: skip
-    bag.close()
+    write_cut_bag(path, make_schedule(1), 0)
     ReplayBackend(BackendOptions(plan=None, settings={"log": str(path)})).open()
     assert capsys.readouterr().err == ""
