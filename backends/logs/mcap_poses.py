@@ -1,8 +1,8 @@
 """Fast path: PoseStamped and TFMessage topics of MCAP files read straight from the chunks
 with numpy (docs/replay.md, "Fast paths for large logs").
 
-The top-level records are listed first; chunks are decompressed (zstd, lz4 or none) in a
-second thread a few ahead of the one decoded. A chunk's messages of the bulk topics are
+The top-level records are listed first; chunks are decompressed (zstd, lz4 or none) in
+other threads a few ahead of the one decoded. A chunk's messages of the bulk topics are
 found through its message indexes, else as a table of equal-size messages, else by a walk
 over the record headers; their CDR fields are decoded in bulk per chunk by
 :mod:`isoplan.backends.logs.cdr_poses` (verified against rosbags), the poses into arrays
@@ -97,8 +97,8 @@ def _summary(buf: memoryview, state: _Channels) -> None:
 
 def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumns]:
     """The bulk topics of one file: the top-level records are listed first, then the chunks
-    are decompressed in a second thread, a few ahead of the one being decoded (zstd and
-    numpy release the GIL), and handled in file order."""
+    are decompressed in other threads, a few ahead of the one being decoded (zstd and numpy
+    release the GIL), and handled in file order."""
     if bytes(buf[:8]) != MAGIC:
         raise FastPathUnavailable(f"{path}: not an MCAP file")
     _summary(buf, state)
@@ -145,17 +145,21 @@ def _read_file(buf: memoryview, state: _Channels, path: Path) -> list[PoseColumn
 
 PREFETCH = 4
 """Chunks decompressed ahead of the one being decoded (about 1 MiB each in rosbag2 bags)."""
+THREADS = 2
+"""Threads decompressing chunks: zstd is most of the work for a pose topic (measured with
+valgrind on benchmarks/replay.py's bag: 60 % of the instructions), so on a 2-core machine
+both cores decompress while the main thread decodes."""
 
 
 def _prefetched(work: Callable[[Any], Any], items: list[Any]) -> Iterator[Any]:
-    """``work(item)`` for every item, in order, computed in a second thread up to
+    """``work(item)`` for every item, in order, computed in ``THREADS`` other threads up to
     ``PREFETCH`` items ahead."""
     if len(items) < 2:
         yield from map(work, items)
         return
     from concurrent.futures import ThreadPoolExecutor
 
-    with ThreadPoolExecutor(1, thread_name_prefix="isoplan-mcap") as pool:
+    with ThreadPoolExecutor(THREADS, thread_name_prefix="isoplan-mcap") as pool:
         pending = deque(pool.submit(work, item) for item in items[:PREFETCH])
         following = iter(items[PREFETCH:])
         try:
