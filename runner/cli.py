@@ -29,6 +29,7 @@ COMMANDS: dict[str, str] = {
     "verify": "Check an issued report (files, stored run, signature) against its manifest.",
     "diff": "Compare two runs metric by metric, with statistics; exit 1 on regression.",
     "bag": "Inspect (info) and repair (repair) MCAP bags, run bags cut short too.",
+    "check": "Pre-flight check of a robot: keys alive, rates, latency, frames, goal interface.",
     "sim-robot": "Serve the simulated robot over Zenoh, as a real robot would appear.",
     "segments": "Show the trials found in a recording (and write them as a replay manifest).",
     "store": "Manage result stores: copy runs between SQLite and PostgreSQL.",

@@ -8,6 +8,7 @@
     ├── MetricError                   a clause result is undefined for the data (e.g. n < 2)
     ├── BackendError                  anything a backend reports
     │   ├── BackendUnavailable        cannot open / connect / import the backend
+    │   │   └── PreflightFailed       the robot's pre-flight check found problems (isoplan check)
     │   ├── MissingCapability         the plan asks for a clause or observation the backend lacks
     │   ├── TrialAborted              the trial could not be carried out (infrastructure error)
     │   ├── RobotFailure              the robot failed the trial (counts in the results)
@@ -85,6 +86,10 @@ class BackendError(IsoplanError):
 
 class BackendUnavailable(BackendError):
     """The backend cannot be imported, opened or connected."""
+
+
+class PreflightFailed(BackendUnavailable):
+    """The pre-flight check of the robot found problems: the run does not start."""
 
 
 class MissingCapability(BackendError):

@@ -149,6 +149,21 @@ class ZenohBackend(Backend):
         self.observer: EventStream | None = None
         self._prepared: _TrialRun | None = None
 
+    @classmethod
+    def preflight(cls, options: BackendOptions, trials: Any, *, window: float | None = None) -> Any:
+        """The pre-flight check of the robot for ``trials`` (``isoplan check``, and ``run``
+        before its first trial): ``backends/zenoh/preflight.py``."""
+        from .preflight import WINDOW, Needs, check_robot
+
+        trials = list(trials)
+        return check_robot(
+            LinkSettings.from_settings(options.settings),
+            resolve_profile(options),
+            needs=Needs.of(options.plan, trials),
+            window=window or float(options.settings.get("check_window", WINDOW)),
+            offer=trials[0] if trials else None,
+        )
+
     # --- lifecycle --------------------------------------------------------------------
 
     def open(self) -> None:

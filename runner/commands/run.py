@@ -207,6 +207,7 @@ class _StartWatch:
 @click.option("--full", is_flag=True, help="Print every result as a table before the summary.")
 @click.option("--from", "from_run", metavar="RUN_ID", help="The run whose failed trials --failed reruns [default: the last run of this plan].")  # fmt: skip
 @click.option("--allow-missing", is_flag=True, help="Exit 0 even when a scheduled result could not be computed.")  # fmt: skip
+@click.option("--no-check", is_flag=True, help="Skip the robot's pre-flight check (isoplan check) before the first trial.")  # fmt: skip
 def command(
     plan_path: str,
     backend: str,
@@ -231,6 +232,7 @@ def command(
     full: bool,
     from_run: str | None,
     allow_missing: bool,
+    no_check: bool,
 ) -> int:
     """Execute a plan's trials on a backend and store the results.
 
@@ -242,6 +244,8 @@ def command(
     --resume), 3 a scheduled result could not be computed (--allow-missing accepts it),
     4 no result could be computed at all (e.g. every trial an infrastructure error),
     130 interrupted.
+    A backend with a pre-flight check (zenoh: 'isoplan check') runs it before the first
+    trial; a failing check starts nothing and records no run (exit 2; --no-check skips it).
     --clause, -k and --failed run part of the plan (recorded with the run, shown by
     'isoplan runs'); --failed --resume RUN reruns RUN's failed trials in RUN itself.
     The last line is always "run: <RUN_ID>".
@@ -275,10 +279,14 @@ def command(
     flags = {"yes": yes, "jobs": jobs if jobs != 1 and executor == "local" else None, "fail-fast": fail_fast,
              "accept-deviations": accept_deviations, "retries": retries,
              "deadline-grace": deadline_grace if deadline_grace != 10.0 else None, "no-bag": no_bag,
-             "executor": executor if executor != "local" else None, "address": address}  # fmt: skip
+             "executor": executor if executor != "local" else None, "address": address, "no-check": no_check}  # fmt: skip
+    if resume is None and not no_check:
+        _preflight(cls, plan, settings_map, trials)
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
+            if not no_check:  # with the settings of the first session (e.g. --connect)
+                _preflight(cls, plan, settings_map or dict(run.options.get("settings", {})), trials)
             if selection:
                 _select_rerun(store, run, selection)
             previous: str | None = run.status
@@ -315,6 +323,22 @@ def command(
             run, previous = store.run(rid), None
         return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
                         fail_fast, retries, deadline_grace, settings_map, no_bag, flags, previous, full, allow_missing, executor, address)  # fmt: skip
+
+
+def _preflight(cls: type[Backend], plan: Any, settings: dict[str, Any], trials: tuple[Any, ...]) -> None:  # fmt: skip
+    """The backend's pre-flight check (``isoplan check``) before anything is recorded: a
+    failing one prints its report and raises ``PreflightFailed`` (exit 2)."""
+    from isoplan.runner.commands.check import preflight, refuse_run
+    from isoplan.runner.results_layout import output_width
+
+    report = preflight(cls, BackendOptions(plan=plan, settings=settings), trials)
+    if report is None:
+        return
+    if not report.ok:
+        refuse_run(report, output_width())
+    click.echo(report.summary())
+    for p in report.problems:
+        click.echo(f"  {p.level} {p.key}: {p.what} (fix: {p.fix})")
 
 
 def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None, trials: tuple[Any, ...]) -> tuple[tuple[Any, ...], dict[str, Any]]:  # fmt: skip
