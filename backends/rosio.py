@@ -30,6 +30,7 @@ ODOMETRY = "nav_msgs/msg/Odometry"
 OCCUPANCY_GRID = "nav_msgs/msg/OccupancyGrid"
 STRING = "std_msgs/msg/String"
 TWIST = "geometry_msgs/msg/Twist"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 __all__ = [
     "CONDITION_TOPICS",
@@ -37,6 +38,7 @@ __all__ = [
     "OCCUPANCY_GRID",
     "POSE_STAMPED",
     "STRING",
+    "TF_MESSAGE",
     "TWIST",
     "ConditionTopic",
     "decode_grid",
@@ -54,6 +56,7 @@ __all__ = [
     "serialize",
     "stamp_ns",
     "string_msg",
+    "tf_message",
     "twist",
     "typestore",
     "yaw_from_quaternion",
@@ -182,6 +185,24 @@ def occupancy_grid(grid: OccupancyGrid, t_ns: int, frame_id: str = "map") -> Any
 def string_msg(text: str) -> Any:
     """A ``std_msgs/msg/String``."""
     return _type(STRING)(data=text)
+
+
+def tf_message(t_ns: int, edges: list[tuple[str, str, float, float, float]]) -> Any:
+    """A ``tf2_msgs/msg/TFMessage`` of planar transforms ``(parent, child, x, y, theta_deg)``."""
+    vec, q = _type("geometry_msgs/msg/Vector3"), _type("geometry_msgs/msg/Quaternion")
+    return _type(TF_MESSAGE)(
+        transforms=[
+            _type("geometry_msgs/msg/TransformStamped")(
+                header=_header(t_ns, parent),
+                child_frame_id=child,
+                transform=_type("geometry_msgs/msg/Transform")(
+                    translation=vec(x=float(x), y=float(y), z=0.0),
+                    rotation=q(*quaternion_from_yaw(theta)),
+                ),
+            )
+            for parent, child, x, y, theta in edges
+        ]
+    )
 
 
 def twist(vx: float = 0.0, wz_deg: float = 0.0) -> Any:

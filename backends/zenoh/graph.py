@@ -7,7 +7,7 @@ sends while it has subscribers) from liveliness tokens::
         [/<topic>/<DDS type>/<type hash>/<QoS>]
 
 with ``/`` written ``%`` inside a name (``/`` alone: ``%``), kinds ``NN`` (node), ``MP``
-(publisher), ``MS`` (subscription), ``SC`` (service client) and the QoS as rmw_zenoh
+(publisher), ``MS`` (subscription), ``SC`` (service client), ``SS`` (service server) and the QoS as rmw_zenoh
 writes it: ``::,10:,:,:,,`` for the default (reliable, volatile, keep last 10),
 ``:1:,1:,:,:,,`` for transient local, depth 1 (Nav2's map).
 """
@@ -21,7 +21,7 @@ from .keys import KeyScheme, dds_type_name, strip_slashes, type_hash
 NODE_NAME = "isoplan"
 DEFAULT_QOS = "::,10:,:,:,,"
 LATCHED_QOS = ":1:,1:,:,:,,"
-KINDS = ("NN", "MP", "MS", "SC")
+KINDS = ("NN", "MP", "MS", "SC", "SS")
 
 
 def mangle(name: str) -> str:

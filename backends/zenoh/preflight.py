@@ -48,6 +48,7 @@ from .keys import (
     type_hash,
 )
 from .link import LinkSettings
+from .ros_graph import GraphEntity, parse_token, ros_type_name
 
 WINDOW = 3.0
 """s of sampling by default (wall clock)."""
@@ -58,8 +59,10 @@ STALE_LIMIT = 1.0
 PACE_LIMIT = 0.05
 """Relative difference between the publisher's clock and this PC's over the window above
 which the clocks run at different paces (simulated time, a drifting clock)."""
-RESULT_PROBE = 5.0
-"""s to wait for the answer of ``get_result`` (the backend's ``SEND_TIMEOUT``)."""
+SETTLE = 1.0
+"""s (wall clock) between a simulated robot's reply to the trial offer and the window: the
+world was built while its loop stood still, and its clock catches up (up to 0.5 s;
+``simrobot.py`` re-anchors beyond) before its rates and latency are its own."""
 
 
 @dataclass(frozen=True)
@@ -201,67 +204,6 @@ class PreflightReport:
         }
 
 
-# --- names on the wire ----------------------------------------------------------------
-
-
-def ros_type_name(dds: str) -> str | None:
-    """``geometry_msgs::msg::dds_::PoseStamped_`` -> ``geometry_msgs/msg/PoseStamped``."""
-    parts = dds.split("::")
-    if len(parts) != 4 or parts[2] != "dds_" or not parts[3].endswith("_"):
-        return None
-    return f"{parts[0]}/{parts[1]}/{parts[3][:-1]}"
-
-
-@dataclass(frozen=True)
-class GraphEntity:
-    """One entity of the ROS graph, from a liveliness token."""
-
-    kind: str
-    """``MP`` publisher, ``MS`` subscription, ``SS`` service server, ``SC`` service client,
-    ``AS``/``AC`` action server/client (bridge), ``NN`` node (rmw_zenoh)."""
-    name: str
-    """Topic, service or action name without leading slash (namespace included)."""
-    msgtype: str | None
-    type_hash: str | None
-    source: str
-    """``rmw_zenoh`` or ``bridge``."""
-    node: str = ""
-
-
-def parse_token(key: str) -> GraphEntity | None:
-    """The entity of an rmw_zenoh token (``@ros2_lv/<domain>/<zid>/<nid>/<eid>/<kind>/
-    <enclave>/<ns>/<node>[/<topic>/<type>/<hash>/<qos>]``, ``%`` for ``/`` in names) or of a
-    zenoh-bridge-ros2dds token (``@ros2_lv/<zid>/<kind>/<key>/<type>[/<qos>]``, ``§`` for
-    ``/``; ``@ros2_lv/<zid>`` alone: the bridge itself); None for anything else."""
-    parts = key.split("/")
-    if len(parts) < 2 or parts[0] != "@ros2_lv":
-        return None
-    if len(parts) == 2:
-        return GraphEntity("bridge", "", None, None, "bridge")
-    if parts[2] in ("MP", "MS", "SS", "SC", "AS", "AC") and len(parts) >= 5:
-        return GraphEntity(
-            parts[2],
-            strip_slashes(parts[3].replace("§", "/")),
-            parts[4].replace("§", "/"),
-            None,
-            "bridge",
-        )
-    if len(parts) >= 9 and parts[1].isdigit():
-        kind, node = parts[5], parts[8]
-        ns = strip_slashes(parts[7].replace("%", "/"))
-        if kind == "NN" or len(parts) < 13:
-            return GraphEntity(kind, "", None, None, "rmw_zenoh", f"{ns}/{node}" if ns else node)
-        return GraphEntity(
-            kind,
-            strip_slashes(parts[9].replace("%", "/")),
-            ros_type_name(parts[10]),
-            parts[11],
-            "rmw_zenoh",
-            f"{ns}/{node}" if ns else node,
-        )
-    return None
-
-
 # --- listening ------------------------------------------------------------------------
 
 
@@ -277,6 +219,7 @@ class _Probe:
         self.child_frames: dict[str, int] = {}
         self.keys: dict[str, int] = {}
         self.gids: set[bytes] = set()
+        self.edges: set[tuple[str, str]] = set()
         self.styles: set[str] = set()
         self.undecodable = 0
         self.first_error = ""
@@ -310,9 +253,14 @@ class _Probe:
                 self.undecodable += 1
                 self.first_error = self.first_error or str(exc)
             return
+        transforms = getattr(msg, "transforms", None)
+        edges = {(t.header.frame_id, t.child_frame_id) for t in transforms or ()}
+        if transforms is not None:  # a TFMessage: the edges of the robot's TF tree
+            msg = transforms[0] if len(transforms) else None
         header = getattr(msg, "header", None)
         stamp = rosio.stamp_ns(msg) if header is not None else 0
         with self.lock:
+            self.edges |= edges
             self.recv.append(recv)
             self.stamps.append(stamp)
             if header is not None:
@@ -362,8 +310,16 @@ def check_robot(
     channel). Raises ``BackendUnavailable`` when the Zenoh session cannot be opened."""
     from .link import open_session
 
+    from isoplan.spec.errors import BackendUnavailable
+
     needs = needs or Needs()
-    session = open_session(link)
+    try:
+        session = open_session(link)
+    except BackendUnavailable as exc:
+        raise BackendUnavailable(
+            f"{exc}\nno Zenoh router or robot answers there: start the router (zenohd, "
+            "rmw_zenohd, or zenoh-bridge-ros2dds with -l), or fix --connect"
+        ) from exc
     try:
         return _Check(session, link, profile, needs, window).run(offer)
     finally:
@@ -386,8 +342,8 @@ class _Check:
         base = self.keys._topic(topic)
         return f"{self.keys.domain_id}/{base}/*/*" if self.keys.attached else base
 
-    def _listen(self, result: KeyResult, latched: bool) -> _Probe:
-        probe = _Probe(result, self.keys.attached)
+    def _listen(self, result: KeyResult, latched: bool, probe: _Probe | None = None) -> _Probe:
+        probe = probe or _Probe(result, self.keys.attached)
         if latched:  # transient local (Nav2's map): fetch the publication cache
             import zenoh.ext
 
@@ -404,7 +360,8 @@ class _Check:
         with contextlib.suppress(Exception):  # a session without liveliness: no graph
             replies = self.session.liveliness().get("@ros2_lv/**", timeout=min(self.window, 2.0))
             found = (parse_token(str(r.ok.key_expr)) for r in replies if r.ok is not None)
-            return [e for e in found if e is not None]
+            # another ROS domain's entities are not this robot's (its keys hint at them)
+            return [e for e in found if e is not None and e.domain in (None, self.keys.domain_id)]  # fmt: skip
         return []
 
     def _offer(self, trial: Any) -> None:
@@ -414,7 +371,9 @@ class _Check:
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
         payload = json.dumps(trial.to_json()).encode()
         for reply in self.session.get(key, payload=payload, timeout=self.profile.timeouts.reconnect):  # fmt: skip
-            if reply.err is not None:
+            if reply.ok is not None:
+                time.sleep(SETTLE)
+            else:
                 self.problems.append(Problem(
                     "isoplan/trial", "error",
                     f"the simulated robot refused the first trial: {reply.err.payload.to_bytes().decode(errors='replace')}",
@@ -449,6 +408,10 @@ class _Check:
                 continue
             result = KeyResult(key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed)  # fmt: skip
             inbound.append((result, self._listen(result, latched)))
+        tf = KeyResult("tf", "tf", self._topic_key("tf"), "in", rosio.TF_MESSAGE, False)
+        tf_probe = self._listen(tf, False)
+        static = KeyResult("tf", "tf_static", self._topic_key("tf_static"), "in", rosio.TF_MESSAGE, False)  # fmt: skip
+        self._listen(static, True, tf_probe)  # transient local: both fill one tree
         outbound: list[tuple[KeyResult, Any]] = []
         if p.goal == "topic":
             outbound.append((KeyResult("topics.goal", strip_slashes(topics.goal), self.keys.publish_key(topics.goal, rosio.POSE_STAMPED), "out", rosio.POSE_STAMPED, True), None))  # fmt: skip
@@ -482,6 +445,7 @@ class _Check:
         for result, probe in inbound:
             self._judge_inbound(result, probe, heard)
             results.append(result)
+        results.append(self._judge_tf(tf, tf_probe, results))
         for (result, _), matching in zip(outbound, matched, strict=True):
             self._judge_outbound(result, matching)
             results.append(result)
@@ -533,6 +497,32 @@ class _Check:
                           "ROS drops them too: is this topic published by a bridge? then set convention: ros2dds",
                           level="warning")  # fmt: skip
 
+    def _judge_tf(self, r: KeyResult, probe: _Probe, inbound: list[KeyResult]) -> KeyResult:
+        """The goal frame (``frame_id``) and the odometry's frame in the robot's TF tree."""
+        with probe.lock:
+            edges, r.samples = set(probe.edges), len(probe.recv)
+        r.alive = bool(edges)
+        frames = {f for edge in edges for f in edge}
+        roots = sorted({p for p, _ in edges} - {c for _, c in edges})
+        r.frames = roots
+        r.types = [r.expected_type] if r.alive else []
+        r.detail = ", ".join(f"{p} -> {c}" for p, c in sorted(edges))
+        if not r.alive:
+            r.detail = "no TF heard: the goal frame is not checked against the robot's TF tree"
+            return r
+        goal = self.profile.frame_id
+        if goal not in frames:
+            self.problems.append(Problem(
+                "frame_id", "error",
+                f"the goal frame {goal!r} is not a frame of the robot's TF tree ({', '.join(sorted(frames))}): goals would go to the wrong frame",
+                f"set frame_id: {roots[0] if roots else 'map'} in the lab profile (the robot's global frame, Nav2's global_frame)",
+            ))  # fmt: skip
+        for k in inbound:
+            if k.key == "topics.odom" and k.frames and k.frames[0] not in frames:
+                self._problem(k, f"odometry in frame {k.frames[0]!r}, not in the robot's TF tree ({', '.join(sorted(frames))})",
+                              "check the robot's odom_frame_id / the topic named in topics.odom", level="warning")  # fmt: skip
+        return r
+
     def _judge_types(self, r: KeyResult, keys: dict[str, int], publishers: list[GraphEntity]) -> None:
         """Types and hashes from the keys (rmw_zenoh), the bridge's graph or the payload."""
         if self.keys.attached:
@@ -569,7 +559,7 @@ class _Check:
     def _dead(self, r: KeyResult, heard: dict[str, int], publishers: list[GraphEntity]) -> None:
         """Nothing on the key: name a publisher that sends nothing, or the key that was meant."""
         if publishers:
-            who = ", ".join(sorted({e.node or e.source for e in publishers}))
+            who = ", ".join(sorted({e.node if e.source == "rmw_zenoh" else "a ROS node behind zenoh-bridge-ros2dds" for e in publishers}))  # fmt: skip
             self._problem(r, f"dead publisher: {who} declares {r.name} but sent nothing in {self.window:g} s",
                           f"the publishing node is stuck or publishes only on change: check it with "
                           f"'ros2 topic hz /{r.name}' on the robot")  # fmt: skip
@@ -581,27 +571,47 @@ class _Check:
             self._problem(r, f"nothing on {r.zenoh_key}; heard the same topic on {hint}", self._key_fix(r, hint))  # fmt: skip
             return
         where = "the bridge (zenoh-bridge-ros2dds)" if not self.keys.attached else "the robot (rmw_zenoh)"
-        self._problem(r, f"nothing published on {r.zenoh_key} in {self.window:g} s",
-                      f"wrong topic name or namespace in {r.key}, or its publisher is down; "
-                      f"'ros2 topic list' on the robot shows the names {where} serves")  # fmt: skip
+        fix = (f"wrong topic name or namespace in {r.key}, or its publisher is down; "
+               f"'ros2 topic list' on the robot shows the names {where} serves")  # fmt: skip
+        others = self._published_as(r.expected_type, heard)
+        if others:
+            ns = self.keys.namespace
+            rel = [t[len(ns) + 1 :] if ns and t.startswith(ns + "/") else t for t in others]
+            fix = (f"{r.expected_type.rsplit('/', 1)[-1]} is published on {', '.join(others[:3])}: "
+                   f"set {r.key}: {rel[0]} if that is the one")  # fmt: skip
+        self._problem(r, f"nothing published on {r.zenoh_key} in {self.window:g} s", fix)
+
+    def _published_as(self, msgtype: str, heard: dict[str, int]) -> list[str]:
+        """Topics of this domain published in ``msgtype``: from the keys (rmw_zenoh), else
+        from the graph (the bridge's or rmw_zenoh's publishers)."""
+        topics = {e.name for e in self.graph if e.kind == "MP" and e.msgtype == msgtype}
+        for key in heard:
+            domain, topic = self._split(key)
+            if domain == str(self.keys.domain_id) and ros_type_name(key.rsplit("/", 2)[-2]) == msgtype:  # fmt: skip
+                topics.add(topic)
+        return sorted(topics)
+
+    def _split(self, key: str) -> tuple[str | None, str]:
+        """(ROS domain or None, topic) of a data key (rmw_zenoh: domain/topic/type/hash)."""
+        parts = key.split("/")
+        if self.keys.attached and len(parts) >= 4 and "::" in parts[-2]:
+            return parts[0], "/".join(parts[1:-2])
+        return None, key
 
     def _same_topic(self, key: str, wanted: str) -> bool:
-        """``key`` carries ``wanted`` (or its last two segments) under another prefix."""
-        parts = key.split("/")
-        if self.keys.attached and len(parts) >= 3 and "::" in parts[-2]:
-            parts = parts[1:-2]  # domain, then the topic, type and hash
-        topic = "/".join(parts)
+        """``key`` carries ``wanted`` (or its last two segments) on another domain or under
+        another namespace than the profile's."""
+        domain, topic = self._split(key)
+        own = self.keys._topic(wanted)
+        if domain is not None and domain != str(self.keys.domain_id):
+            return topic in (own, wanted)
         tail = "/".join(wanted.split("/")[-2:])
-        return topic != self.keys._topic(wanted) and (topic.endswith("/" + wanted) or topic == wanted or topic.endswith("/" + tail) or topic == tail)  # fmt: skip
+        return topic != own and (topic in (wanted, tail) or topic.endswith(("/" + wanted, "/" + tail)))  # fmt: skip
 
     def _key_fix(self, r: KeyResult, heard: str) -> str:
-        parts = heard.split("/")
-        if self.keys.attached and len(parts) >= 3 and "::" in parts[-2]:
-            domain, topic = parts[0], "/".join(parts[1:-2])
-            if domain != str(self.keys.domain_id):
-                return f"the robot is on ROS domain {domain}: set domain_id: {domain}"
-        else:
-            topic = heard
+        domain, topic = self._split(heard)
+        if domain is not None and domain != str(self.keys.domain_id):
+            return f"the robot is on ROS domain {domain}: set domain_id: {domain}"
         wanted = strip_slashes(r.name)
         if topic.endswith("/" + wanted):
             ns = topic[: -len(wanted) - 1]

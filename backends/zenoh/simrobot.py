@@ -116,6 +116,8 @@ class SimRobotServer:
         )
         self.X_MF = Planar.of(profile.map_from_facility)
         self.X_GF = Planar.of(profile.ground_truth_from_facility)
+        self._map_odom = (self.X_MF.x, self.X_MF.y, self.X_MF.theta_deg)
+        """TF map -> odom: the odometry (an estimate of the pose in F) is in the frame F."""
         self._rng = np.random.default_rng(self.settings.seed)
         self._lock = threading.Lock()
         self._model: RobotModel | None = None
@@ -150,6 +152,7 @@ class SimRobotServer:
         self._publisher("ground_truth", topics.ground_truth, rosio.POSE_STAMPED)
         if topics.odom:
             self._publisher("odom", topics.odom, rosio.ODOMETRY)
+            self._publisher("tf", "tf", rosio.TF_MESSAGE)  # map -> odom -> base_link
         if topics.map:
             self._publisher("map", topics.map, rosio.OCCUPANCY_GRID, latched=True)
         for sensor in rosio.CONDITION_TOPICS:
@@ -189,9 +192,27 @@ class SimRobotServer:
             misbehave=self.settings.misbehave,
             attachment=self._style.setting,
         )
+        self._entities += self._declare_graph(names)
         self._thread = threading.Thread(target=self._loop, name="sim-robot", daemon=True)
         self._thread.start()
         return self
+
+    def _declare_graph(self, actions: dict[str, str]) -> list[Any]:
+        """Liveliness tokens of the robot's publishers, subscriptions and navigation actions,
+        as rmw_zenoh or zenoh-bridge-ros2dds declare them (``ros_graph.py``; read by
+        ``isoplan check``)."""
+        from .ros_graph import declare_robot_graph
+
+        topics = self.profile.topics
+        named = [(topics.odom, rosio.ODOMETRY), (topics.map, rosio.OCCUPANCY_GRID)]
+        named += [(getattr(topics, c.profile_key), c.msgtype) for c in rosio.CONDITION_TOPICS]
+        pubs = [(topics.ground_truth, rosio.POSE_STAMPED, False)]
+        pubs += [(t, m, m == rosio.OCCUPANCY_GRID) for t, m in named if t]
+        pubs += [("tf", rosio.TF_MESSAGE, False)] if topics.odom else []
+        subs = [(topics.goal, rosio.POSE_STAMPED)]
+        subs += [(topics.cmd_vel, rosio.TWIST)] if topics.cmd_vel else []
+        navigators = [(name, kind) for kind, name in actions.items()]
+        return declare_robot_graph(self._session, self.keys, pubs, subs, navigators)
 
     def _publisher(self, name: str, topic: str, msgtype: str, *, latched: bool = False) -> None:
         """``latched``: transient local, as Nav2's map: an advanced publisher whose cache
@@ -419,6 +440,7 @@ class SimRobotServer:
                 t_ns = stamp if t is None else self._model_stamp(t)
                 raw = rosio.serialize(rosio.odometry(t_ns, x, y, th, vx=v, wz_deg=wz))
                 self._put("odom", raw, t_ns)
+                self._put("tf", rosio.serialize(rosio.tf_message(t_ns, [("map", "odom", *self._map_odom), ("odom", "base_link", x, y, th)])), t_ns)  # fmt: skip
         touching = {str(c) for c in getattr(state, "contacts", ()) or ()}
         new, self._touching = touching - self._touching, touching
         for contact in sorted(new):
