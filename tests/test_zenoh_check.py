@@ -161,7 +161,9 @@ def test_a_map_in_another_frame_than_the_goals_is_named(router: str) -> None:
 def test_a_missing_action_server_is_named(router: str, convention: str) -> None:
     server = serve(router, profile(convention))
     try:
-        bad = profile(convention, actions={"navigate_to_pose": "nav_to_pose", "navigate_through_poses": None})  # fmt: skip
+        bad = profile(
+            convention, actions={"navigate_to_pose": "nav_to_pose", "navigate_through_poses": None}
+        )
         report = check(router, bad)
     finally:
         server.stop()
@@ -263,15 +265,28 @@ def test_clock_warnings() -> None:
 
 
 def test_tokens_of_both_conventions_parse() -> None:
-    assert ros_type_name("geometry_msgs::msg::dds_::PoseStamped_") == "geometry_msgs/msg/PoseStamped"
+    assert (
+        ros_type_name("geometry_msgs::msg::dds_::PoseStamped_") == "geometry_msgs/msg/PoseStamped"
+    )
     assert ros_type_name("PoseStamped") is None
     bridge = bridge_tokens("abc1", [("MP", "robot1/odom", "nav_msgs/msg/Odometry", False)])
     assert bridge[0] == "@ros2_lv/abc1"
     e = parse_token(bridge[1])
-    assert (e.kind, e.name, e.msgtype, e.source) == ("MP", "robot1/odom", "nav_msgs/msg/Odometry", "bridge")  # fmt: skip
-    rmw = "@ros2_lv/0/abc1/0/3/MS/%/%robot1/nav/%robot1%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/RIHS01_x/::,10:,:,:,,"  # fmt: skip
+    assert (e.kind, e.name, e.msgtype, e.source) == (
+        "MP",
+        "robot1/odom",
+        "nav_msgs/msg/Odometry",
+        "bridge",
+    )
+    rmw = "@ros2_lv/0/abc1/0/3/MS/%/%robot1/nav/%robot1%goal_pose/geometry_msgs::msg::dds_::PoseStamped_/RIHS01_x/::,10:,:,:,,"
     e = parse_token(rmw)
-    assert (e.kind, e.name, e.msgtype, e.type_hash, e.node) == ("MS", "robot1/goal_pose", "geometry_msgs/msg/PoseStamped", "RIHS01_x", "robot1/nav")  # fmt: skip
+    assert (e.kind, e.name, e.msgtype, e.type_hash, e.node) == (
+        "MS",
+        "robot1/goal_pose",
+        "geometry_msgs/msg/PoseStamped",
+        "RIHS01_x",
+        "robot1/nav",
+    )
     assert parse_token("other/key") is None
 
 
@@ -290,12 +305,40 @@ def test_check_command_formats_and_exit_codes(router: str, tmp_path: Path, capsy
     good = write_profile(tmp_path, "convention: rmw_zenoh\ntimeouts: {reconnect: 3}\n")
     server = serve(router, profile("rmw_zenoh"))
     try:
-        rc = main(["check", "--connect", router, "--profile", good, "--window", str(WINDOW), "--format", "json"])  # fmt: skip
+        rc = main(
+            [
+                "check",
+                "--connect",
+                router,
+                "--profile",
+                good,
+                "--window",
+                str(WINDOW),
+                "--format",
+                "json",
+            ]
+        )
         data = json.loads(capsys.readouterr().out)
         assert rc == 0 and data["ok"] is True
-        assert {k["key"] for k in data["keys"]} >= {"topics.ground_truth", "topics.odom", "actions.navigate_to_pose"}  # fmt: skip
-        bad = write_profile(tmp_path, "convention: rmw_zenoh\ntopics: {ground_truth: mocap/pose}\n")  # fmt: skip
-        rc = main(["check", "--connect", router, "--profile", bad, "--window", str(WINDOW), "--width", "80"])  # fmt: skip
+        assert {k["key"] for k in data["keys"]} >= {
+            "topics.ground_truth",
+            "topics.odom",
+            "actions.navigate_to_pose",
+        }
+        bad = write_profile(tmp_path, "convention: rmw_zenoh\ntopics: {ground_truth: mocap/pose}\n")
+        rc = main(
+            [
+                "check",
+                "--connect",
+                router,
+                "--profile",
+                bad,
+                "--window",
+                str(WINDOW),
+                "--width",
+                "80",
+            ]
+        )
         out = capsys.readouterr().out
     finally:
         server.stop()
@@ -305,7 +348,9 @@ def test_check_command_formats_and_exit_codes(router: str, tmp_path: Path, capsy
     assert any(line.startswith("ground_truth") and "DEAD" in line for line in lines)
     assert "error topics.ground_truth: nothing published on 0/mocap/pose/*/*" in out
     # the one PoseStamped the robot publishes is proposed
-    assert "set topics.ground_truth: vrpn_mocap/robot/pose if that is the one" in " ".join(out.split())
+    assert "set topics.ground_truth: vrpn_mocap/robot/pose if that is the one" in " ".join(
+        out.split()
+    )
     summary = next(i for i, line in enumerate(lines) if line.startswith("pre-flight FAILED"))
     assert all(line.startswith("    ") for line in lines[summary + 1 :])  # the last paragraph
 
@@ -340,8 +385,24 @@ def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, ca
     store = tmp_path / "runs.db"
     server = serve(router, profile("ros2dds"))
     try:
-        rc = main(["run", str(plan), "--backend", "zenoh", "--connect", router, "--profile", bad,
-                   "--store", str(store), "--yes", "--accept-deviations", "-o", f"check_window={WINDOW}"])  # fmt: skip
+        rc = main(
+            [
+                "run",
+                str(plan),
+                "--backend",
+                "zenoh",
+                "--connect",
+                router,
+                "--profile",
+                bad,
+                "--store",
+                str(store),
+                "--yes",
+                "--accept-deviations",
+                "-o",
+                f"check_window={WINDOW}",
+            ]
+        )
         captured = capsys.readouterr()
         assert rc == 2
         assert "DEAD" in captured.out and "error topics.ground_truth" in captured.out
@@ -350,8 +411,25 @@ def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, ca
         assert server.trials_received == 1  # the check offered the first trial; none ran
         assert server.goals_received == 0  # and never moved the robot
         # --no-check: the run starts (and its trial finds the dead ground truth)
-        rc = main(["run", str(plan), "--backend", "zenoh", "--connect", router, "--profile", bad,
-                   "--store", str(store), "--yes", "--accept-deviations", "--retries", "0", "--no-check"])  # fmt: skip
+        rc = main(
+            [
+                "run",
+                str(plan),
+                "--backend",
+                "zenoh",
+                "--connect",
+                router,
+                "--profile",
+                bad,
+                "--store",
+                str(store),
+                "--yes",
+                "--accept-deviations",
+                "--retries",
+                "0",
+                "--no-check",
+            ]
+        )
         captured = capsys.readouterr()
     finally:
         server.stop()

@@ -26,12 +26,8 @@ continuous paths.
 from __future__ import annotations
 
 import contextlib
-import math
-import os
-import threading
 import time
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
@@ -42,13 +38,15 @@ from .keys import (
     HUMBLE_HASH,
     TRIAL_CHANNEL,
     KeyScheme,
-    attachment_style,
-    decode_attachment,
     strip_slashes,
     type_hash,
 )
 from .link import LinkSettings
+from .preflight_probes import ActionProbe, KeyLog, Probe, sample_rate
+from .preflight_report import KeyResult, Needs, PreflightReport, Problem
 from .ros_graph import GraphEntity, parse_token, ros_type_name
+
+__all__ = ["WINDOW", "KeyResult", "Needs", "PreflightReport", "Problem", "check_robot"]
 
 WINDOW = 3.0
 """s of sampling by default (wall clock)."""
@@ -65,238 +63,6 @@ world was built while its loop stood still, and its clock catches up (up to 0.5 
 ``simrobot.py`` re-anchors beyond) before its rates and latency are its own."""
 
 
-@dataclass(frozen=True)
-class Needs:
-    """What the plan's trials need of the robot."""
-
-    ground_truth_hz: float | None = None
-    """Least ground-truth rate (clause 8 ``min_sampling_rate``), None when no trial needs one."""
-    declared_hz: float | None = None
-    """The plan's ``facility.measurement.rate`` (reported with the results)."""
-    map: bool = False
-    """Clause 10 trials: the robot's map is exported."""
-    through_poses: bool = False
-    """Continuous paths (clause 8): several poses per NavigateThroughPoses goal."""
-    plan: bool = False
-    """Derived from a plan (else only what every trial needs)."""
-
-    @classmethod
-    def of(cls, plan: Any, trials: Iterable[Any]) -> Needs:
-        """The needs of ``trials`` of ``plan`` (either may be None)."""
-        trials = list(trials)
-        clauses = {t.clause for t in trials}
-        section = getattr(getattr(plan, "tests", None), "path_deviation", None)
-        measurement = getattr(getattr(plan, "facility", None), "measurement", None)
-        rate = getattr(measurement, "rate", None)
-        return cls(
-            ground_truth_hz=float(section.min_sampling_rate)
-            if section is not None and "path_deviation" in clauses
-            else None,
-            declared_hz=float(rate) if rate is not None else None,
-            map="mapping" in clauses,
-            through_poses=any(
-                len(t.command_poses) > 1 and not all(t.stops[:-1]) for t in trials
-            ),
-            plan=plan is not None,
-        )
-
-
-@dataclass
-class Problem:
-    """One thing that would make a trial fail or mislead, with its fix."""
-
-    key: str
-    """The profile key it concerns (``topics.ground_truth``, ``actions.navigate_to_pose``)."""
-    level: str
-    """``error`` (the check fails) or ``warning``."""
-    what: str
-    fix: str
-
-    def to_json(self) -> dict[str, str]:
-        return {"key": self.key, "level": self.level, "what": self.what, "fix": self.fix}
-
-
-@dataclass
-class KeyResult:
-    """What was observed on one key of the profile."""
-
-    key: str
-    """Profile key: ``topics.odom``, ``actions.navigate_to_pose``, ``topics.goal``."""
-    name: str
-    """Topic or action name."""
-    zenoh_key: str
-    direction: str
-    """``in`` (the robot publishes), ``out`` (isoplan publishes), ``action``."""
-    expected_type: str
-    needed: bool
-    alive: bool = False
-    samples: int = 0
-    rate_hz: float | None = None
-    """On the publisher's clock when stamped, else on the receive clock."""
-    rate_clock: str = ""
-    """``stamp`` or ``receive``."""
-    rate_resolution_hz: float | None = None
-    """One sample more or less over the measured span: the resolution of ``rate_hz``."""
-    receive_rate_hz: float | None = None
-    max_gap_s: float | None = None
-    """Largest step between two consecutive samples (on the rate's clock)."""
-    latency_ms: float | None = None
-    """Median receive time minus header stamp."""
-    latency_p95_ms: float | None = None
-    frames: list[str] = field(default_factory=list)
-    child_frames: list[str] = field(default_factory=list)
-    types: list[str] = field(default_factory=list)
-    """ROS types seen: from the keys (rmw_zenoh), the graph, or the payload that decodes."""
-    type_source: str = ""
-    hashes: list[str] = field(default_factory=list)
-    publishers: int = 0
-    """Distinct publishers (rmw attachment GIDs) or graph entities."""
-    detail: str = ""
-
-    def to_json(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in self.__dataclass_fields__}
-
-
-@dataclass
-class PreflightReport:
-    """The result of one pre-flight check."""
-
-    link: str
-    convention: str
-    window_s: float
-    keys: list[KeyResult]
-    problems: list[Problem]
-    needs: Needs
-    graph: int = 0
-    """ROS graph entities seen (liveliness tokens)."""
-
-    @property
-    def ok(self) -> bool:
-        return not self.errors
-
-    @property
-    def errors(self) -> list[Problem]:
-        return [p for p in self.problems if p.level == "error"]
-
-    def summary(self) -> str:
-        alive = sum(k.alive for k in self.keys)
-        warnings = len(self.problems) - len(self.errors)
-        head = f"pre-flight {'OK' if self.ok else 'FAILED'}: {alive} of {len(self.keys)} keys alive"
-        counts = [f"{len(self.errors)} error{'s' if len(self.errors) != 1 else ''}"] if self.errors else []
-        if warnings:
-            counts.append(f"{warnings} warning{'s' if warnings != 1 else ''}")
-        if counts:
-            head += ", " + ", ".join(counts)
-        if self.errors:
-            head += " (" + "; ".join(f"{p.key}: {p.what}" for p in self.errors) + ")"
-        return head
-
-    def to_json(self) -> dict[str, Any]:
-        return {
-            "ok": self.ok,
-            "link": self.link,
-            "convention": self.convention,
-            "window_s": self.window_s,
-            "needs": self.needs.__dict__,
-            "graph_entities": self.graph,
-            "keys": [k.to_json() for k in self.keys],
-            "problems": [p.to_json() for p in self.problems],
-        }
-
-
-# --- listening ------------------------------------------------------------------------
-
-
-class _Probe:
-    """Every sample heard on one topic's key: receive time, stamp, frames, key, publisher."""
-
-    def __init__(self, result: KeyResult, attached: bool) -> None:
-        self.result, self.attached = result, attached
-        self.lock = threading.Lock()
-        self.recv: list[int] = []
-        self.stamps: list[int] = []
-        self.frames: dict[str, int] = {}
-        self.child_frames: dict[str, int] = {}
-        self.keys: dict[str, int] = {}
-        self.gids: set[bytes] = set()
-        self.edges: set[tuple[str, str]] = set()
-        self.styles: set[str] = set()
-        self.undecodable = 0
-        self.first_error = ""
-        self.missing_attachment = 0
-
-    def __call__(self, sample: Any) -> None:
-        recv = time.time_ns()
-        key = str(sample.key_expr)
-        with self.lock:
-            self.keys[key] = self.keys.get(key, 0) + 1
-        attachment = sample.attachment
-        gid = None
-        if self.attached:
-            if attachment is None:
-                with self.lock:
-                    self.missing_attachment += 1
-            else:
-                raw = attachment.to_bytes()
-                with contextlib.suppress(Exception):
-                    gid = decode_attachment(raw, key=key)[2]
-                    self.styles.add(attachment_style(raw) or "")
-        msgtype = self.result.expected_type
-        if self.attached:
-            seen = ros_type_name(key.rsplit("/", 2)[-2]) if key.count("/") >= 2 else None
-            if seen != msgtype:
-                return  # another type on this topic: named from the key alone
-        try:
-            msg = rosio.deserialize(sample.payload.to_bytes(), msgtype)
-        except Exception as exc:
-            with self.lock:
-                self.undecodable += 1
-                self.first_error = self.first_error or str(exc)
-            return
-        transforms = getattr(msg, "transforms", None)
-        edges = {(t.header.frame_id, t.child_frame_id) for t in transforms or ()}
-        if transforms is not None:  # a TFMessage: the edges of the robot's TF tree
-            msg = transforms[0] if len(transforms) else None
-        header = getattr(msg, "header", None)
-        stamp = rosio.stamp_ns(msg) if header is not None else 0
-        with self.lock:
-            self.edges |= edges
-            self.recv.append(recv)
-            self.stamps.append(stamp)
-            if header is not None:
-                self.frames[header.frame_id] = self.frames.get(header.frame_id, 0) + 1
-            child = getattr(msg, "child_frame_id", None)
-            if child is not None:
-                self.child_frames[child] = self.child_frames.get(child, 0) + 1
-            if gid is not None:
-                self.gids.add(gid)
-
-
-class _KeyLog:
-    """Counts the samples of every key on the network during the window."""
-
-    def __init__(self) -> None:
-        self.lock = threading.Lock()
-        self.keys: dict[str, int] = {}
-
-    def __call__(self, sample: Any) -> None:
-        key = str(sample.key_expr)
-        with self.lock:
-            self.keys[key] = self.keys.get(key, 0) + 1
-
-
-def _rate(times_ns: Sequence[int]) -> tuple[float | None, float | None, float | None]:
-    """(rate Hz, resolution Hz, largest step s) of sorted sample times."""
-    t = np.asarray(times_ns, dtype=np.int64)
-    if t.size < 2:
-        return None, None, None
-    span = (int(t[-1]) - int(t[0])) / 1e9
-    if span <= 0:
-        return None, None, None
-    rate = (t.size - 1) / span
-    return rate, rate / (t.size - 1), float(np.diff(t).max()) / 1e9
-
-
 def check_robot(
     link: LinkSettings,
     profile: LabProfile,
@@ -308,9 +74,9 @@ def check_robot(
     """Run the pre-flight check; ``offer``: a Trial offered on the emulated operator channel
     first, so that a simulated robot builds its world and publishes (a real robot has no such
     channel). Raises ``BackendUnavailable`` when the Zenoh session cannot be opened."""
-    from .link import open_session
-
     from isoplan.spec.errors import BackendUnavailable
+
+    from .link import open_session
 
     needs = needs or Needs()
     try:
@@ -327,7 +93,9 @@ def check_robot(
 
 
 class _Check:
-    def __init__(self, session: Any, link: LinkSettings, profile: LabProfile, needs: Needs, window: float) -> None:  # fmt: skip
+    def __init__(
+        self, session: Any, link: LinkSettings, profile: LabProfile, needs: Needs, window: float
+    ) -> None:
         self.session, self.link, self.profile, self.needs = session, link, profile, needs
         self.window = float(window)
         self.keys = KeyScheme.from_profile(profile)
@@ -342,8 +110,8 @@ class _Check:
         base = self.keys._topic(topic)
         return f"{self.keys.domain_id}/{base}/*/*" if self.keys.attached else base
 
-    def _listen(self, result: KeyResult, latched: bool, probe: _Probe | None = None) -> _Probe:
-        probe = probe or _Probe(result, self.keys.attached)
+    def _listen(self, result: KeyResult, latched: bool, probe: Probe | None = None) -> Probe:
+        probe = probe or Probe(result, self.keys.attached)
         if latched:  # transient local (Nav2's map): fetch the publication cache
             import zenoh.ext
 
@@ -361,7 +129,7 @@ class _Check:
             replies = self.session.liveliness().get("@ros2_lv/**", timeout=min(self.window, 2.0))
             found = (parse_token(str(r.ok.key_expr)) for r in replies if r.ok is not None)
             # another ROS domain's entities are not this robot's (its keys hint at them)
-            return [e for e in found if e is not None and e.domain in (None, self.keys.domain_id)]  # fmt: skip
+            return [e for e in found if e is not None and e.domain in (None, self.keys.domain_id)]
         return []
 
     def _offer(self, trial: Any) -> None:
@@ -370,30 +138,36 @@ class _Check:
 
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
         payload = json.dumps(trial.to_json()).encode()
-        for reply in self.session.get(key, payload=payload, timeout=self.profile.timeouts.reconnect):  # fmt: skip
+        for reply in self.session.get(
+            key, payload=payload, timeout=self.profile.timeouts.reconnect
+        ):
             if reply.ok is not None:
                 time.sleep(SETTLE)
             else:
-                self.problems.append(Problem(
-                    "isoplan/trial", "error",
-                    f"the simulated robot refused the first trial: {reply.err.payload.to_bytes().decode(errors='replace')}",
-                    "check the plan against the simulated robot (isoplan sim-robot --plan PLAN)",
-                ))  # fmt: skip
+                self.problems.append(
+                    Problem(
+                        "isoplan/trial",
+                        "error",
+                        f"the simulated robot refused the first trial: {reply.err.payload.to_bytes().decode(errors='replace')}",
+                        "check the plan against the simulated robot (isoplan sim-robot --plan PLAN)",
+                    )
+                )
             break
 
     # the check ----------------------------------------------------------------------------
 
     def run(self, offer: Any) -> PreflightReport:
-        from isoplan.backends.zenoh.action import NAVIGATE_THROUGH_POSES, NAVIGATE_TO_POSE
-
         import zenoh
+        from isoplan.backends.zenoh.action import NAVIGATE_THROUGH_POSES, NAVIGATE_TO_POSE
 
         p, topics = self.profile, self.profile.topics
         if offer is not None:
             self._offer(offer)
-        wide = _KeyLog()
-        self.entities.append(self.session.declare_subscriber("**", wide, allowed_origin=zenoh.Locality.REMOTE))
-        inbound: list[tuple[KeyResult, _Probe]] = []
+        wide = KeyLog()
+        self.entities.append(
+            self.session.declare_subscriber("**", wide, allowed_origin=zenoh.Locality.REMOTE)
+        )
+        inbound: list[tuple[KeyResult, Probe]] = []
         named = [
             ("topics.ground_truth", topics.ground_truth, rosio.POSE_STAMPED, True, False),
             ("topics.odom", topics.odom, rosio.ODOMETRY, True, False),
@@ -406,26 +180,65 @@ class _Check:
         for key, topic, msgtype, needed, latched in named:
             if not topic:
                 continue
-            result = KeyResult(key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed)  # fmt: skip
+            result = KeyResult(
+                key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed
+            )
             inbound.append((result, self._listen(result, latched)))
         tf = KeyResult("tf", "tf", self._topic_key("tf"), "in", rosio.TF_MESSAGE, False)
         tf_probe = self._listen(tf, False)
-        static = KeyResult("tf", "tf_static", self._topic_key("tf_static"), "in", rosio.TF_MESSAGE, False)  # fmt: skip
+        static = KeyResult(
+            "tf", "tf_static", self._topic_key("tf_static"), "in", rosio.TF_MESSAGE, False
+        )
         self._listen(static, True, tf_probe)  # transient local: both fill one tree
         outbound: list[tuple[KeyResult, Any]] = []
         if p.goal == "topic":
-            outbound.append((KeyResult("topics.goal", strip_slashes(topics.goal), self.keys.publish_key(topics.goal, rosio.POSE_STAMPED), "out", rosio.POSE_STAMPED, True), None))  # fmt: skip
+            outbound.append(
+                (
+                    KeyResult(
+                        "topics.goal",
+                        strip_slashes(topics.goal),
+                        self.keys.publish_key(topics.goal, rosio.POSE_STAMPED),
+                        "out",
+                        rosio.POSE_STAMPED,
+                        True,
+                    ),
+                    None,
+                )
+            )
         if topics.cmd_vel:
-            outbound.append((KeyResult("topics.cmd_vel", strip_slashes(topics.cmd_vel), self.keys.publish_key(topics.cmd_vel, rosio.TWIST), "out", rosio.TWIST, False), None))  # fmt: skip
+            outbound.append(
+                (
+                    KeyResult(
+                        "topics.cmd_vel",
+                        strip_slashes(topics.cmd_vel),
+                        self.keys.publish_key(topics.cmd_vel, rosio.TWIST),
+                        "out",
+                        rosio.TWIST,
+                        False,
+                    ),
+                    None,
+                )
+            )
         outbound = [(r, self._publisher(r.zenoh_key)) for r, _ in outbound]
-        actions: list[tuple[KeyResult, _ActionProbe]] = []
+        actions: list[tuple[KeyResult, ActionProbe]] = []
         if p.goal == "action":
-            todo = [("actions.navigate_to_pose", p.actions.navigate_to_pose, NAVIGATE_TO_POSE, True)]
+            todo = [
+                ("actions.navigate_to_pose", p.actions.navigate_to_pose, NAVIGATE_TO_POSE, True)
+            ]
             if p.actions.navigate_through_poses:
-                todo.append(("actions.navigate_through_poses", p.actions.navigate_through_poses, NAVIGATE_THROUGH_POSES, self.needs.through_poses))  # fmt: skip
+                todo.append(
+                    (
+                        "actions.navigate_through_poses",
+                        p.actions.navigate_through_poses,
+                        NAVIGATE_THROUGH_POSES,
+                        self.needs.through_poses,
+                    )
+                )
             for key, name, kind, needed in todo:
-                probe = _ActionProbe(self.session, self.keys, name, kind, p)
-                result = KeyResult(key, strip_slashes(name), probe.client.key["get_result"], "action", kind, needed)  # fmt: skip
+                probe = ActionProbe(self.session, self.keys, name, kind, p)
+                result = KeyResult(
+                    key, strip_slashes(name), probe.client.key["get_result"], "action", kind, needed
+                )
                 actions.append((result, probe))
         began = time.monotonic()
         for _, probe in actions:
@@ -455,7 +268,15 @@ class _Check:
             results.append(result)
         if not heard and not self.graph:
             self._nothing_at_all()
-        return PreflightReport(self.link.describe(), self.keys.convention, self.window, results, self.problems, self.needs, len(self.graph))  # fmt: skip
+        return PreflightReport(
+            self.link.describe(),
+            self.keys.convention,
+            self.window,
+            results,
+            self.problems,
+            self.needs,
+            len(self.graph),
+        )
 
     def _publisher(self, key: str) -> Any:
         import zenoh
@@ -466,11 +287,13 @@ class _Check:
         return pub
 
     def _problem(self, result: KeyResult, what: str, fix: str, *, level: str | None = None) -> None:
-        self.problems.append(Problem(result.key, level or ("error" if result.needed else "warning"), what, fix))  # fmt: skip
+        self.problems.append(
+            Problem(result.key, level or ("error" if result.needed else "warning"), what, fix)
+        )
 
     # judging ------------------------------------------------------------------------------
 
-    def _judge_inbound(self, r: KeyResult, probe: _Probe, heard: dict[str, int]) -> None:
+    def _judge_inbound(self, r: KeyResult, probe: Probe, heard: dict[str, int]) -> None:
         with probe.lock:
             recv, stamps = list(probe.recv), list(probe.stamps)
             frames, children, keys = dict(probe.frames), dict(probe.child_frames), dict(probe.keys)
@@ -478,12 +301,17 @@ class _Check:
         r.samples = len(recv)
         r.alive = r.samples > 0
         r.frames, r.child_frames = sorted(frames), sorted(children)
-        publishers = [e for e in self.graph if e.kind == "MP" and e.name == self.keys._topic(r.name)]  # fmt: skip
+        publishers = [
+            e for e in self.graph if e.kind == "MP" and e.name == self.keys._topic(r.name)
+        ]
         self._judge_types(r, keys, publishers)
         r.publishers = len(gids) or len({(e.node, e.source) for e in publishers})
         if undecodable and not r.samples:
-            self._problem(r, f"{undecodable} samples on {r.zenoh_key} are not a {r.expected_type} ({error})",
-                          f"point {r.key} at a {r.expected_type} topic, or publish that type")  # fmt: skip
+            self._problem(
+                r,
+                f"{undecodable} samples on {r.zenoh_key} are not a {r.expected_type} ({error})",
+                f"point {r.key} at a {r.expected_type} topic, or publish that type",
+            )
             return
         if not r.alive and not keys:
             self._dead(r, heard, publishers)
@@ -493,11 +321,14 @@ class _Check:
         self._judge_timing(r, recv, stamps)
         self._judge_frames(r, frames)
         if probe.missing_attachment:
-            self._problem(r, f"{probe.missing_attachment} samples without the rmw_zenoh attachment",
-                          "ROS drops them too: is this topic published by a bridge? then set convention: ros2dds",
-                          level="warning")  # fmt: skip
+            self._problem(
+                r,
+                f"{probe.missing_attachment} samples without the rmw_zenoh attachment",
+                "ROS drops them too: is this topic published by a bridge? then set convention: ros2dds",
+                level="warning",
+            )
 
-    def _judge_tf(self, r: KeyResult, probe: _Probe, inbound: list[KeyResult]) -> KeyResult:
+    def _judge_tf(self, r: KeyResult, probe: Probe, inbound: list[KeyResult]) -> KeyResult:
         """The goal frame (``frame_id``) and the odometry's frame in the robot's TF tree."""
         with probe.lock:
             edges, r.samples = set(probe.edges), len(probe.recv)
@@ -512,18 +343,27 @@ class _Check:
             return r
         goal = self.profile.frame_id
         if goal not in frames:
-            self.problems.append(Problem(
-                "frame_id", "error",
-                f"the goal frame {goal!r} is not a frame of the robot's TF tree ({', '.join(sorted(frames))}): goals would go to the wrong frame",
-                f"set frame_id: {roots[0] if roots else 'map'} in the lab profile (the robot's global frame, Nav2's global_frame)",
-            ))  # fmt: skip
+            self.problems.append(
+                Problem(
+                    "frame_id",
+                    "error",
+                    f"the goal frame {goal!r} is not a frame of the robot's TF tree ({', '.join(sorted(frames))}): goals would go to the wrong frame",
+                    f"set frame_id: {roots[0] if roots else 'map'} in the lab profile (the robot's global frame, Nav2's global_frame)",
+                )
+            )
         for k in inbound:
             if k.key == "topics.odom" and k.frames and k.frames[0] not in frames:
-                self._problem(k, f"odometry in frame {k.frames[0]!r}, not in the robot's TF tree ({', '.join(sorted(frames))})",
-                              "check the robot's odom_frame_id / the topic named in topics.odom", level="warning")  # fmt: skip
+                self._problem(
+                    k,
+                    f"odometry in frame {k.frames[0]!r}, not in the robot's TF tree ({', '.join(sorted(frames))})",
+                    "check the robot's odom_frame_id / the topic named in topics.odom",
+                    level="warning",
+                )
         return r
 
-    def _judge_types(self, r: KeyResult, keys: dict[str, int], publishers: list[GraphEntity]) -> None:
+    def _judge_types(
+        self, r: KeyResult, keys: dict[str, int], publishers: list[GraphEntity]
+    ) -> None:
         """Types and hashes from the keys (rmw_zenoh), the bridge's graph or the payload."""
         if self.keys.attached:
             seen = {k.rsplit("/", 2)[-2]: k.rsplit("/", 1)[-1] for k in keys if k.count("/") >= 2}
@@ -537,8 +377,11 @@ class _Check:
             r.types, r.type_source = [r.expected_type], "payload decodes"
         others = [t for t in r.types if t != r.expected_type]
         if others:
-            self._problem(r, f"{r.name} carries {', '.join(others)}; isoplan reads {r.expected_type}",
-                          f"point {r.key} at a {r.expected_type} topic (or publish one, e.g. with a relay node)")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name} carries {', '.join(others)}; isoplan reads {r.expected_type}",
+                f"point {r.key} at a {r.expected_type} topic (or publish one, e.g. with a relay node)",
+            )
         if self.keys.attached and r.expected_type in r.types:
             self._judge_hash(r, r.hashes)
 
@@ -550,35 +393,65 @@ class _Check:
         if theirs[0] == HUMBLE_HASH:
             fix = "the robot runs ROS 2 Humble: set ros_distro: humble in the lab profile"
         elif ours == HUMBLE_HASH:
-            fix = "the robot's keys carry RIHS01 hashes (Jazzy or later): set ros_distro: jazzy (or its distribution)"  # fmt: skip
+            fix = "the robot's keys carry RIHS01 hashes (Jazzy or later): set ros_distro: jazzy (or its distribution)"
         else:
-            fix = ("the robot's message definitions differ from ros_distro "
-                   f"{self.profile.ros_distro!r}: set the robot's distribution in ros_distro")  # fmt: skip
-        self._problem(r, f"type hash {theirs[0]} of {r.name}, expected {ours} for ros_distro {self.profile.ros_distro!r}", fix)  # fmt: skip
+            fix = (
+                "the robot's message definitions differ from ros_distro "
+                f"{self.profile.ros_distro!r}: set the robot's distribution in ros_distro"
+            )
+        self._problem(
+            r,
+            f"type hash {theirs[0]} of {r.name}, expected {ours} for ros_distro {self.profile.ros_distro!r}",
+            fix,
+        )
 
     def _dead(self, r: KeyResult, heard: dict[str, int], publishers: list[GraphEntity]) -> None:
         """Nothing on the key: name a publisher that sends nothing, or the key that was meant."""
         if publishers:
-            who = ", ".join(sorted({e.node if e.source == "rmw_zenoh" else "a ROS node behind zenoh-bridge-ros2dds" for e in publishers}))  # fmt: skip
-            self._problem(r, f"dead publisher: {who} declares {r.name} but sent nothing in {self.window:g} s",
-                          f"the publishing node is stuck or publishes only on change: check it with "
-                          f"'ros2 topic hz /{r.name}' on the robot")  # fmt: skip
+            who = ", ".join(
+                sorted(
+                    {
+                        e.node
+                        if e.source == "rmw_zenoh"
+                        else "a ROS node behind zenoh-bridge-ros2dds"
+                        for e in publishers
+                    }
+                )
+            )
+            self._problem(
+                r,
+                f"dead publisher: {who} declares {r.name} but sent nothing in {self.window:g} s",
+                f"the publishing node is stuck or publishes only on change: check it with "
+                f"'ros2 topic hz /{r.name}' on the robot",
+            )
             return
         wanted = strip_slashes(r.name)
         similar = sorted(k for k in heard if self._same_topic(k, wanted))
         if similar:
             hint = similar[0]
-            self._problem(r, f"nothing on {r.zenoh_key}; heard the same topic on {hint}", self._key_fix(r, hint))  # fmt: skip
+            self._problem(
+                r,
+                f"nothing on {r.zenoh_key}; heard the same topic on {hint}",
+                self._key_fix(r, hint),
+            )
             return
-        where = "the bridge (zenoh-bridge-ros2dds)" if not self.keys.attached else "the robot (rmw_zenoh)"
-        fix = (f"wrong topic name or namespace in {r.key}, or its publisher is down; "
-               f"'ros2 topic list' on the robot shows the names {where} serves")  # fmt: skip
+        where = (
+            "the bridge (zenoh-bridge-ros2dds)"
+            if not self.keys.attached
+            else "the robot (rmw_zenoh)"
+        )
+        fix = (
+            f"wrong topic name or namespace in {r.key}, or its publisher is down; "
+            f"'ros2 topic list' on the robot shows the names {where} serves"
+        )
         others = self._published_as(r.expected_type, heard)
         if others:
             ns = self.keys.namespace
             rel = [t[len(ns) + 1 :] if ns and t.startswith(ns + "/") else t for t in others]
-            fix = (f"{r.expected_type.rsplit('/', 1)[-1]} is published on {', '.join(others[:3])}: "
-                   f"set {r.key}: {rel[0]} if that is the one")  # fmt: skip
+            fix = (
+                f"{r.expected_type.rsplit('/', 1)[-1]} is published on {', '.join(others[:3])}: "
+                f"set {r.key}: {rel[0]} if that is the one"
+            )
         self._problem(r, f"nothing published on {r.zenoh_key} in {self.window:g} s", fix)
 
     def _published_as(self, msgtype: str, heard: dict[str, int]) -> list[str]:
@@ -587,7 +460,10 @@ class _Check:
         topics = {e.name for e in self.graph if e.kind == "MP" and e.msgtype == msgtype}
         for key in heard:
             domain, topic = self._split(key)
-            if domain == str(self.keys.domain_id) and ros_type_name(key.rsplit("/", 2)[-2]) == msgtype:  # fmt: skip
+            if (
+                domain == str(self.keys.domain_id)
+                and ros_type_name(key.rsplit("/", 2)[-2]) == msgtype
+            ):
                 topics.add(topic)
         return sorted(topics)
 
@@ -606,7 +482,9 @@ class _Check:
         if domain is not None and domain != str(self.keys.domain_id):
             return topic in (own, wanted)
         tail = "/".join(wanted.split("/")[-2:])
-        return topic != own and (topic in (wanted, tail) or topic.endswith(("/" + wanted, "/" + tail)))  # fmt: skip
+        return topic != own and (
+            topic in (wanted, tail) or topic.endswith(("/" + wanted, "/" + tail))
+        )
 
     def _key_fix(self, r: KeyResult, heard: str) -> str:
         domain, topic = self._split(heard)
@@ -618,79 +496,143 @@ class _Check:
             return f"the robot's namespace is {ns!r}: set namespace: {ns} (now {self.keys.namespace!r})"
         if topic == wanted:
             return "the topic is not under the namespace: set namespace: '' (or fix the bridge's namespace)"
-        rel = topic[len(self.keys.namespace) + 1 :] if self.keys.namespace and topic.startswith(self.keys.namespace + "/") else topic  # fmt: skip
+        rel = (
+            topic[len(self.keys.namespace) + 1 :]
+            if self.keys.namespace and topic.startswith(self.keys.namespace + "/")
+            else topic
+        )
         return f"set {r.key}: {rel}"
 
     def _judge_timing(self, r: KeyResult, recv: list[int], stamps: list[int]) -> None:
         p = self.profile
         stamped = [s for s in stamps if s]
-        recv_rate, _, recv_gap = _rate(recv)
+        recv_rate, _, recv_gap = sample_rate(recv)
         r.receive_rate_hz = recv_rate
         if len(stamped) == len(stamps) and len(stamps) >= 2 and all(np.diff(stamps) > 0):
-            r.rate_hz, r.rate_resolution_hz, r.max_gap_s = _rate(stamps)
+            r.rate_hz, r.rate_resolution_hz, r.max_gap_s = sample_rate(stamps)
             r.rate_clock = "stamp"
             latency = (np.asarray(recv, dtype=np.int64) - np.asarray(stamps, dtype=np.int64)) / 1e9
             r.latency_ms = float(np.median(latency)) * 1e3
             r.latency_p95_ms = float(np.percentile(latency, 95)) * 1e3
             self._judge_clock(r, latency, recv, stamps)
         else:
-            r.rate_hz, r.rate_resolution_hz, r.max_gap_s = _rate(recv)
+            r.rate_hz, r.rate_resolution_hz, r.max_gap_s = sample_rate(recv)
             r.rate_clock = "receive"
             if stamps and len(stamped) < len(stamps) and r.key == "topics.ground_truth":
-                self._problem(r, f"{len(stamps) - len(stamped)} of {len(stamps)} samples unstamped (header.stamp 0)",
-                              "stamp the motion capture at capture time (vrpn_mocap does): the receive time stands in, "
-                              "and its delays become measurement error", level="warning")  # fmt: skip
+                self._problem(
+                    r,
+                    f"{len(stamps) - len(stamped)} of {len(stamps)} samples unstamped (header.stamp 0)",
+                    "stamp the motion capture at capture time (vrpn_mocap does): the receive time stands in, "
+                    "and its delays become measurement error",
+                    level="warning",
+                )
         if r.key == "topics.map":
             return  # latched or periodic: no rate to reach
         if r.samples == 1:
-            self._problem(r, f"one sample in {self.window:g} s: no rate measured",
-                          "lengthen the window (--window) or check the publisher's rate", level="warning")  # fmt: skip
+            self._problem(
+                r,
+                f"one sample in {self.window:g} s: no rate measured",
+                "lengthen the window (--window) or check the publisher's rate",
+                level="warning",
+            )
         if r.key == "topics.ground_truth":
             need = self.needs.ground_truth_hz
-            if need is not None and r.rate_hz is not None and r.rate_hz + (r.rate_resolution_hz or 0) < need:
-                self._problem(r, f"ground truth at {r.rate_hz:.1f} Hz, below the {need:g} Hz clause 8 needs (min_sampling_rate)",
-                              "raise the motion-capture rate (vrpn_mocap update_frequency, the tracker's frame rate)")  # fmt: skip
+            if (
+                need is not None
+                and r.rate_hz is not None
+                and r.rate_hz + (r.rate_resolution_hz or 0) < need
+            ):
+                self._problem(
+                    r,
+                    f"ground truth at {r.rate_hz:.1f} Hz, below the {need:g} Hz clause 8 needs (min_sampling_rate)",
+                    "raise the motion-capture rate (vrpn_mocap update_frequency, the tracker's frame rate)",
+                )
             declared = self.needs.declared_hz
-            if declared is not None and r.rate_hz is not None and abs(r.rate_hz - declared) > max(0.05 * declared, 2 * (r.rate_resolution_hz or 0)):  # fmt: skip
-                self._problem(r, f"ground truth at {r.rate_hz:.1f} Hz, the plan declares facility.measurement.rate {declared:g} Hz",
-                              "set facility.measurement.rate to the rate delivered (the report states it), or fix the tracker", level="warning")  # fmt: skip
+            if (
+                declared is not None
+                and r.rate_hz is not None
+                and abs(r.rate_hz - declared)
+                > max(0.05 * declared, 2 * (r.rate_resolution_hz or 0))
+            ):
+                self._problem(
+                    r,
+                    f"ground truth at {r.rate_hz:.1f} Hz, the plan declares facility.measurement.rate {declared:g} Hz",
+                    "set facility.measurement.rate to the rate delivered (the report states it), or fix the tracker",
+                    level="warning",
+                )
             gap = r.max_gap_s
             if gap is not None and gap > p.timeouts.ground_truth_gap:
-                self._problem(r, f"ground-truth gap of {gap:.2f} s > timeouts.ground_truth_gap {p.timeouts.ground_truth_gap:g} s: trials would abort",
-                              "fix the tracking (markers occluded? rate?) or raise timeouts.ground_truth_gap")  # fmt: skip
-        elif r.key == "topics.odom" and recv_gap is not None and recv_gap > p.timeouts.robot_silence:
-            self._problem(r, f"odometry silent for {recv_gap:.2f} s > timeouts.robot_silence {p.timeouts.robot_silence:g} s",
-                          "check the robot's odometry publisher or raise timeouts.robot_silence")  # fmt: skip
+                self._problem(
+                    r,
+                    f"ground-truth gap of {gap:.2f} s > timeouts.ground_truth_gap {p.timeouts.ground_truth_gap:g} s: trials would abort",
+                    "fix the tracking (markers occluded? rate?) or raise timeouts.ground_truth_gap",
+                )
+        elif (
+            r.key == "topics.odom" and recv_gap is not None and recv_gap > p.timeouts.robot_silence
+        ):
+            self._problem(
+                r,
+                f"odometry silent for {recv_gap:.2f} s > timeouts.robot_silence {p.timeouts.robot_silence:g} s",
+                "check the robot's odometry publisher or raise timeouts.robot_silence",
+            )
 
-    def _judge_clock(self, r: KeyResult, latency: np.ndarray, recv: list[int], stamps: list[int]) -> None:
+    def _judge_clock(
+        self, r: KeyResult, latency: np.ndarray, recv: list[int], stamps: list[int]
+    ) -> None:
         median = float(np.median(latency))
         span_recv = (recv[-1] - recv[0]) / 1e9
         pace = 1.0
         if span_recv > 0.5:  # least-squares slope: robust to the delivery jitter at both ends
             r_s = (np.asarray(recv, dtype=np.int64) - recv[0]) / 1e9
-            pace = float(np.polyfit(r_s, (np.asarray(stamps, dtype=np.int64) - stamps[0]) / 1e9, 1)[0])
+            pace = float(
+                np.polyfit(r_s, (np.asarray(stamps, dtype=np.int64) - stamps[0]) / 1e9, 1)[0]
+            )
         if abs(pace - 1.0) > PACE_LIMIT:
-            self._problem(r, f"{r.name} stamps advance {pace:.2f} s per s of this PC's clock",
-                          "a simulated clock (use_sim_time) or a drifting clock: latency is not measurable; "
-                          "trial times follow the stamps", level="warning")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name} stamps advance {pace:.2f} s per s of this PC's clock",
+                "a simulated clock (use_sim_time) or a drifting clock: latency is not measurable; "
+                "trial times follow the stamps",
+                level="warning",
+            )
         elif median < -FUTURE_LIMIT:
-            self._problem(r, f"{r.name} stamps are {-median * 1e3:.1f} ms ahead of this PC's clock",
-                          "synchronise the robot's and this PC's clocks (chrony/NTP); latency is then measurable", level="warning")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name} stamps are {-median * 1e3:.1f} ms ahead of this PC's clock",
+                "synchronise the robot's and this PC's clocks (chrony/NTP); latency is then measurable",
+                level="warning",
+            )
         elif median > STALE_LIMIT:
-            self._problem(r, f"{r.name} stamps are {median:.2f} s behind this PC's clock",
-                          "synchronise the clocks (chrony/NTP), or the publisher sends old data", level="warning")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name} stamps are {median:.2f} s behind this PC's clock",
+                "synchronise the clocks (chrony/NTP), or the publisher sends old data",
+                level="warning",
+            )
 
     def _judge_frames(self, r: KeyResult, frames: dict[str, int]) -> None:
         if len(frames) > 1:
-            self._problem(r, f"{r.name} arrives in several frames: {', '.join(sorted(frames))}",
-                          "two publishers share the topic: stop one, or give each its own topic")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name} arrives in several frames: {', '.join(sorted(frames))}",
+                "two publishers share the topic: stop one, or give each its own topic",
+            )
         if r.key == "topics.map" and frames:
             frame = max(frames, key=frames.get)
             if frame != self.profile.frame_id:
-                self._problem(r, f"map in frame {frame!r}, the profile's frame_id is {self.profile.frame_id!r}: goals would go to the wrong frame",
-                              f"set frame_id: {frame} in the lab profile (the robot's map frame)", level="error")  # fmt: skip
+                self._problem(
+                    r,
+                    f"map in frame {frame!r}, the profile's frame_id is {self.profile.frame_id!r}: goals would go to the wrong frame",
+                    f"set frame_id: {frame} in the lab profile (the robot's map frame)",
+                    level="error",
+                )
         if r.key == "topics.ground_truth" and "" in frames:
-            self._problem(r, "ground truth with an empty frame_id", "set the motion-capture frame_id (vrpn_mocap frame_id)", level="warning")  # fmt: skip
+            self._problem(
+                r,
+                "ground truth with an empty frame_id",
+                "set the motion-capture frame_id (vrpn_mocap frame_id)",
+                level="warning",
+            )
 
     def _judge_outbound(self, r: KeyResult, matching: bool) -> None:
         r.alive = matching
@@ -706,11 +648,18 @@ class _Check:
             self._judge_hash(r, r.hashes)
             return
         what = "goals" if r.key == "topics.goal" else "the zero Twist that stops the robot"
-        self._problem(r, f"nobody subscribes to {r.zenoh_key}: {what} would reach no one",
-                      f"check {r.key} and the namespace against 'ros2 topic list' on the robot"
-                      + ("; with goal: action Nav2 takes goals on its action" if r.key == "topics.goal" else ""))  # fmt: skip
+        self._problem(
+            r,
+            f"nobody subscribes to {r.zenoh_key}: {what} would reach no one",
+            f"check {r.key} and the namespace against 'ros2 topic list' on the robot"
+            + (
+                "; with goal: action Nav2 takes goals on its action"
+                if r.key == "topics.goal"
+                else ""
+            ),
+        )
 
-    def _judge_action(self, r: KeyResult, probe: _ActionProbe) -> None:
+    def _judge_action(self, r: KeyResult, probe: ActionProbe) -> None:
         r.alive = probe.answered
         r.latency_ms = probe.round_trip_ms
         served = dict(probe.matching)
@@ -718,94 +667,52 @@ class _Check:
         servers = [e for e in self.graph if e.kind in ("SS", "AS") and e.name.startswith(name)]
         if self.keys.attached:  # send_goal: from the graph, when the robot declares one
             ros_graph = any(e.source == "rmw_zenoh" for e in self.graph)
-            served["send_goal"] = any(e.name == f"{name}/_action/send_goal" for e in servers) if ros_graph else None  # fmt: skip
+            served["send_goal"] = (
+                any(e.name == f"{name}/_action/send_goal" for e in servers) if ros_graph else None
+            )
         r.detail = ", ".join(f"{part} {_served(ok)}" for part, ok in served.items())
-        r.types = sorted({(e.msgtype or "").replace("_SendGoal", "") for e in servers if e.kind == "AS" or e.name.endswith("send_goal")} - {""})  # fmt: skip
+        r.types = sorted(
+            {
+                (e.msgtype or "").replace("_SendGoal", "")
+                for e in servers
+                if e.kind == "AS" or e.name.endswith("send_goal")
+            }
+            - {""}
+        )
         r.type_source = "graph" if r.types else ""
         r.publishers = len({e.node or e.source for e in servers})
         if probe.error:
-            self._problem(r, f"{r.name}: {probe.error}",
-                          f"the robot's navigator speaks another distribution: set ros_distro (now {self.profile.ros_distro!r})")  # fmt: skip
+            self._problem(
+                r,
+                f"{r.name}: {probe.error}",
+                f"the robot's navigator speaks another distribution: set ros_distro (now {self.profile.ros_distro!r})",
+            )
             return
         missing = [part for part, ok in served.items() if ok is False]
         if not probe.answered or missing:
             parts = ", ".join(missing) if missing else "get_result"
-            self._problem(r, f"no {r.expected_type} server on {r.name} ({parts} not answering)",
-                          "start the robot's navigation (Nav2's bt_navigator) or fix actions."
-                          f"{r.key.split('.')[-1]} / namespace; robots without actions: goal: topic")  # fmt: skip
+            self._problem(
+                r,
+                f"no {r.expected_type} server on {r.name} ({parts} not answering)",
+                "start the robot's navigation (Nav2's bt_navigator) or fix actions."
+                f"{r.key.split('.')[-1]} / namespace; robots without actions: goal: topic",
+            )
 
     def _nothing_at_all(self) -> None:
         if self.keys.attached:
-            fix = (f"no ROS 2 node is on {self.link.describe()}: start the robot with "
-                   "RMW_IMPLEMENTATION=rmw_zenoh_cpp and its router (rmw_zenohd), or connect to the robot's router")  # fmt: skip
+            fix = (
+                f"no ROS 2 node is on {self.link.describe()}: start the robot with "
+                "RMW_IMPLEMENTATION=rmw_zenoh_cpp and its router (rmw_zenohd), or connect to the robot's router"
+            )
         else:
-            fix = (f"zenoh-bridge-ros2dds is not running or not connected to {self.link.describe()}: "
-                   "start it on the robot (zenoh-bridge-ros2dds -e tcp/<this PC>:7447, or -l)")  # fmt: skip
-        self.problems.append(Problem("link", "error", "nothing at all was published on the Zenoh network", fix))  # fmt: skip
-
-
-class _ActionProbe(threading.Thread):
-    """Probes one navigation action without starting a goal.
-
-    ``get_result`` for a random goal id: a server answers an unknown goal at once (status
-    UNKNOWN). ``send_goal`` and ``cancel_goal``: a queryable on their key (Zenoh matching
-    status). rmw_zenoh keys end in the service's type and hash, which a querier's matching
-    status cannot see through a wildcard: there ``cancel_goal`` is asked to cancel a random,
-    unknown goal id with a zero stamp (which cancels nothing: ERROR_UNKNOWN_GOAL_ID), and
-    ``send_goal`` is looked up in the ROS graph (liveliness tokens)."""
-
-    def __init__(self, session: Any, keys: KeyScheme, name: str, kind: str, profile: LabProfile) -> None:  # fmt: skip
-        super().__init__(name=f"preflight-{name}", daemon=True)
-        import zenoh
-
-        from .keys import AttachmentStyle
-        from .nav_client import NavClient
-
-        self.client = NavClient(session, keys, name, kind, profile.ros_distro, AttachmentStyle(profile.attachment))  # fmt: skip
-        self.kind, self.attached = kind, keys.attached
-        parts = ("send_goal",) if keys.attached else ("send_goal", "cancel_goal")
-        remote = zenoh.Locality.REMOTE
-        self.queriers = {part: session.declare_querier(self.client.key[part], allowed_destination=remote) for part in parts}  # fmt: skip
-        self.matching: dict[str, bool | None] = {}
-        self.answered = False
-        self.round_trip_ms: float | None = None
-        self.error = ""
-
-    def _ask(self, part: str, request: Any, response: str) -> bool:
-        from isoplan.spec.errors import BackendProtocolError, TrialAborted
-
-        try:
-            return self.client._call(part, request, response) is not None
-        except (BackendProtocolError, TrialAborted) as exc:
-            self.error = self.error or str(exc)
-            return False
-
-    def run(self) -> None:
-        codec = self.client.codec
-        unknown = bytes([os.urandom(1)[0] | 1]) + os.urandom(15)  # never the zero UUID
-        began = time.monotonic()
-        request = codec.new(f"{self.kind}_GetResult_Request", goal_id=codec.uuid(unknown))
-        self.answered = self._ask("get_result", request, f"{self.kind}_GetResult_Response")
-        if self.answered:
-            self.round_trip_ms = (time.monotonic() - began) * 1e3
-        self.matching = {"get_result": self.answered}
-        for part, q in self.queriers.items():
-            self.matching[part] = bool(q.matching_status.matching)
-        if self.attached:
-            cancel = codec.new("action_msgs/srv/CancelGoal_Request", goal_info=codec.goal_info(unknown, 0))  # fmt: skip
-            self.matching["cancel_goal"] = self._ask("cancel_goal", cancel, "action_msgs/srv/CancelGoal_Response")  # fmt: skip
-
-    def close(self) -> None:
-        self.client.close()
-        for q in self.queriers.values():
-            with contextlib.suppress(Exception):
-                q.undeclare()
+            fix = (
+                f"zenoh-bridge-ros2dds is not running or not connected to {self.link.describe()}: "
+                "start it on the robot (zenoh-bridge-ros2dds -e tcp/<this PC>:7447, or -l)"
+            )
+        self.problems.append(
+            Problem("link", "error", "nothing at all was published on the Zenoh network", fix)
+        )
 
 
 def _served(ok: bool | None) -> str:
     return "unverified (no ROS graph)" if ok is None else "served" if ok else "MISSING"
-
-
-def format_value(value: float | None, fmt: str) -> str:
-    """A figure of the report (``—`` when not measured)."""
-    return "—" if value is None or not math.isfinite(value) else format(value, fmt)

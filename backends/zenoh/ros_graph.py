@@ -67,7 +67,9 @@ def parse_token(key: str) -> GraphEntity | None:
         if len(parts) < 13:
             return GraphEntity(kind, "", None, None, "rmw_zenoh", node, domain)
         name = strip_slashes(parts[9].replace("%", "/"))
-        return GraphEntity(kind, name, ros_type_name(parts[10]), parts[11], "rmw_zenoh", node, domain)  # fmt: skip
+        return GraphEntity(
+            kind, name, ros_type_name(parts[10]), parts[11], "rmw_zenoh", node, domain
+        )
     return None
 
 

@@ -19,6 +19,7 @@ Exit status: 0 everything the plan needs is fine (warnings allowed), 1 a problem
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -31,10 +32,10 @@ EXIT_PROBLEMS = 1
 
 
 def _figure(value: float | None, fmt: str, unit: str) -> str:
-    from isoplan.backends.zenoh.preflight import format_value
-
-    text = format_value(value, fmt)
-    return text if text == "—" else f"{text} {unit}"
+    """A figure of the report with its unit (``—`` when not measured)."""
+    if value is None or not math.isfinite(value):
+        return "—"
+    return f"{format(value, fmt)} {unit}"
 
 
 def _state(k: Any) -> str:
@@ -65,7 +66,10 @@ def render(report: Any, fmt: str | None, width: int) -> str:
 
     if fmt == "json":
         return json.dumps(report.to_json(), indent=2, sort_keys=True)
-    lines = wrap(f"pre-flight of {report.link}, {report.convention} keys, {report.window_s:g} s window", width)  # fmt: skip
+    lines = wrap(
+        f"pre-flight of {report.link}, {report.convention} keys, {report.window_s:g} s window",
+        width,
+    )
     headers = ("key", "state", "rate", "latency", "frame", "type")
     cells = [
         (
@@ -94,7 +98,9 @@ def _plain(keys: Sequence[Any], cells: Sequence[Sequence[str]], width: int) -> l
     for k, (_, state, rate, latency, frame, kind) in zip(keys, cells, strict=True):
         parts = [state]
         if rate != "—":
-            parts.append(f"{rate} ({k.rate_clock} clock, ±{k.rate_resolution_hz or 0:.2g} Hz, {k.samples} samples)")  # fmt: skip
+            parts.append(
+                f"{rate} ({k.rate_clock} clock, ±{k.rate_resolution_hz or 0:.2g} Hz, {k.samples} samples)"
+            )
         if latency != "—":
             parts.append(f"latency {latency}")
         if frame != "—":
@@ -126,13 +132,38 @@ def refuse_run(report: Any, width: int) -> None:
 
 @click.command(name="check")
 @click.argument("plan_path", metavar="[PLAN]", required=False)
-@click.option("--backend", default="zenoh", show_default=True, help="Backend name, or module:Class.")  # fmt: skip
+@click.option(
+    "--backend", default="zenoh", show_default=True, help="Backend name, or module:Class."
+)
 @click.option("--connect", help="Backend endpoint, e.g. tcp/127.0.0.1:7447.")
 @click.option("--profile", help="Lab profile YAML (topics, frames) [plan's zenoh: section].")
-@click.option("--option", "-o", "options", multiple=True, metavar="KEY=VALUE", help="Backend setting (repeatable).")  # fmt: skip
-@click.option("--window", type=click.FloatRange(min=0.2), default=None, help="Sampling window, wall-clock s [3].")  # fmt: skip
-@click.option("--format", "fmt", type=click.Choice(FORMATS), default=None, help="table (where it fits, else plain), plain or json.")  # fmt: skip
-@click.option("--width", type=click.IntRange(60), default=None, help="Columns to fit (default: the terminal, $COLUMNS, else 80).")  # fmt: skip
+@click.option(
+    "--option",
+    "-o",
+    "options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Backend setting (repeatable).",
+)
+@click.option(
+    "--window",
+    type=click.FloatRange(min=0.2),
+    default=None,
+    help="Sampling window, wall-clock s [3].",
+)
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(FORMATS),
+    default=None,
+    help="table (where it fits, else plain), plain or json.",
+)
+@click.option(
+    "--width",
+    type=click.IntRange(60),
+    default=None,
+    help="Columns to fit (default: the terminal, $COLUMNS, else 80).",
+)
 def command(
     plan_path: str | None,
     backend: str,
