@@ -200,6 +200,19 @@ def test_a_wrong_ros_distro_is_named(router: str) -> None:
     assert not report.ok
 
 
+def test_a_wrong_rmw_attachment_is_named(router: str) -> None:
+    server = serve(router, profile("rmw_zenoh", attachment="labelled"))
+    try:
+        report = check(router, profile("rmw_zenoh", attachment="compact"))
+        auto = check(router, profile("rmw_zenoh"))
+    finally:
+        server.stop()
+    (wrong,) = problems(report, "attachment")
+    assert "sends the labelled rmw_zenoh attachment" in wrong.what
+    assert wrong.fix.startswith("set attachment: labelled")
+    assert auto.ok, auto.problems  # auto follows the robot
+
+
 def test_ground_truth_below_the_clause_8_rate_is_named(router: str) -> None:
     prof = profile("ros2dds")
     server = serve(router, prof, rate_hz=8.0)

@@ -4,16 +4,18 @@ the goal interface answer - with the fix for each problem found (docs/zenoh.md, 
 
 For a sampling window (``window`` s, as ``ros2 topic hz`` measures) it listens on every topic
 the profile names, in any type and type hash (``<domain>/<topic>/*/*`` with rmw_zenoh, the
-topic's key through zenoh-bridge-ros2dds), on every key at all (to name a key that was meant,
-e.g. under another namespace or domain) and reads the ROS graph from the liveliness tokens of
-rmw_zenoh and of the bridge. Rates are taken on the publisher's clock (``header.stamp``) when
+topic's key through zenoh-bridge-ros2dds), on the same topic names under any namespace or
+domain and on every topic of the expected types (to name the key that was meant, without
+pulling the robot's other traffic over the link), on ``tf``/``tf_static`` (the goal frame in
+the robot's TF tree), and reads the ROS graph from the liveliness tokens of rmw_zenoh and of
+the bridge (``ros_graph.py``). Rates are taken on the publisher's clock (``header.stamp``) when
 the samples are stamped, else on the receive clock; latency is receive time minus stamp, and
 a clock that runs ahead, far behind or at another pace than this PC's is a warning.
 
-The goal interface is probed without moving the robot: ``goal: action`` asks each navigation
-action's ``get_result`` for a random goal id (a server answers an unknown goal at once with
-status UNKNOWN; rclcpp does) and checks that ``send_goal`` and ``cancel_goal`` have a
-queryable (Zenoh matching status); ``goal: topic`` and ``cmd_vel`` check that a subscriber
+The goal interface is probed without moving the robot (``preflight_probes.ActionProbe``):
+``goal: action`` asks each navigation action's ``get_result`` for a random goal id (a server
+answers an unknown goal at once with status UNKNOWN; rclcpp does) and checks ``send_goal`` and
+``cancel_goal``; ``goal: topic`` and ``cmd_vel`` check that a subscriber
 matches the key isoplan would publish on. Nothing is ever published to the robot.
 
 What the plan needs decides whether a problem fails the check (``error``) or is reported
@@ -38,6 +40,7 @@ from .keys import (
     HUMBLE_HASH,
     TRIAL_CHANNEL,
     KeyScheme,
+    dds_type_name,
     strip_slashes,
     type_hash,
 )
@@ -102,6 +105,7 @@ class _Check:
         self.problems: list[Problem] = []
         self.entities: list[Any] = []
         self.graph: list[GraphEntity] = []
+        self._attachment_named = False
 
     # wire --------------------------------------------------------------------------------
 
@@ -123,6 +127,20 @@ class _Check:
             sub = self.session.declare_subscriber(result.zenoh_key, probe)
         self.entities.append(sub)
         return probe
+
+    def _hint_keys(self, topics: list[tuple[str, str]]) -> list[str]:
+        """Key expressions that hear the profile's topics under any namespace (and, with
+        rmw_zenoh, on any domain) and every topic of their types: what names the key that was
+        meant, without pulling the robot's other traffic (images, scans) over the link."""
+        exprs: dict[str, None] = {}
+        for topic, msgtype in topics:
+            last = strip_slashes(topic).rsplit("/", 1)[-1]
+            if self.keys.attached:
+                exprs[f"*/**/{last}/*/*"] = None
+                exprs[f"{self.keys.domain_id}/**/{dds_type_name(msgtype)}/*"] = None
+            else:
+                exprs[f"**/{last}"] = None
+        return list(exprs)
 
     def _read_graph(self) -> list[GraphEntity]:
         with contextlib.suppress(Exception):  # a session without liveliness: no graph
@@ -163,10 +181,6 @@ class _Check:
         p, topics = self.profile, self.profile.topics
         if offer is not None:
             self._offer(offer)
-        wide = KeyLog()
-        self.entities.append(
-            self.session.declare_subscriber("**", wide, allowed_origin=zenoh.Locality.REMOTE)
-        )
         inbound: list[tuple[KeyResult, Probe]] = []
         named = [
             ("topics.ground_truth", topics.ground_truth, rosio.POSE_STAMPED, True, False),
@@ -177,6 +191,10 @@ class _Check:
                 for s in rosio.CONDITION_TOPICS
             ),
         ]
+        wide = KeyLog()
+        for expr in self._hint_keys([(t, m) for _, t, m, _, _ in named if t]):
+            sub = self.session.declare_subscriber(expr, wide, allowed_origin=zenoh.Locality.REMOTE)
+            self.entities.append(sub)
         for key, topic, msgtype, needed, latched in named:
             if not topic:
                 continue
@@ -327,6 +345,25 @@ class _Check:
                 "ROS drops them too: is this topic published by a bridge? then set convention: ros2dds",
                 level="warning",
             )
+        self._judge_attachment(r, probe)
+
+    def _judge_attachment(self, r: KeyResult, probe: Probe) -> None:
+        """rmw_zenoh: the attachment isoplan emits (``attachment``) against the robot's."""
+        with probe.lock:
+            styles = sorted(probe.styles - {""})
+        setting = self.profile.attachment
+        if setting == "auto" or not styles or setting in styles or self._attachment_named:
+            return
+        self._attachment_named = True
+        self.problems.append(
+            Problem(
+                "attachment",
+                "error",
+                f"the robot sends the {styles[0]} rmw_zenoh attachment on {r.name}, the profile "
+                f"has isoplan send the {setting} one: its goals and queries would be dropped",
+                f"set attachment: {styles[0]} (or auto) in the lab profile",
+            )
+        )
 
     def _judge_tf(self, r: KeyResult, probe: Probe, inbound: list[KeyResult]) -> KeyResult:
         """The goal frame (``frame_id``) and the odometry's frame in the robot's TF tree."""

@@ -121,13 +121,27 @@ def preflight(cls: type, options: Any, trials: Sequence[Any], window: float | No
     return hook(options, trials, window=window)
 
 
-def refuse_run(report: Any, width: int) -> None:
-    """``isoplan run``: print a failing report and stop before any trial (exit 2)."""
-    click.echo(render(report, None, width))
-    raise PreflightFailed(
-        f"{report.summary()}\nthe run is not started: fix the problems above "
-        "(isoplan check shows them again), or pass --no-check to run anyway"
-    )
+def before_run(cls: type, plan: Any, settings: dict[str, Any], trials: Sequence[Any]) -> None:
+    """``isoplan run``: the backend's pre-flight check before the first trial. A failing one
+    prints its report and raises ``PreflightFailed`` (exit 2: nothing is recorded); a passing
+    one prints its summary and each warning with its fix."""
+    from isoplan.backends.base import BackendOptions
+    from isoplan.runner.results_layout import output_width
+
+    report = preflight(cls, BackendOptions(plan=plan, settings=settings), trials)
+    if report is None:
+        return
+    width = output_width()
+    if not report.ok:
+        click.echo(render(report, None, width))
+        raise PreflightFailed(
+            f"{report.summary()}\nthe run is not started: fix the problems above "
+            "(isoplan check shows them again), or pass --no-check to run anyway"
+        )
+    lines = wrap(report.summary(), width)
+    for p in report.problems:
+        lines += wrap(f"{p.level} {p.key}: {p.what} (fix: {p.fix})", width, "  ")
+    click.echo("\n".join(lines))
 
 
 @click.command(name="check")

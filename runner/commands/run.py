@@ -25,6 +25,7 @@ from isoplan.backends.base import Backend, BackendOptions
 from isoplan.backends.registry import backend_target, check_capabilities, load_backend
 from isoplan.runner.accounting import exit_code, run_results
 from isoplan.runner.bag import RunBag, bag_dir, segment_path
+from isoplan.runner.commands.check import before_run
 from isoplan.runner.commands.results import render
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
 from isoplan.runner.outcomes import Outcome, TrialResult
@@ -280,13 +281,13 @@ def command(
              "accept-deviations": accept_deviations, "retries": retries,
              "deadline-grace": deadline_grace if deadline_grace != 10.0 else None, "no-bag": no_bag,
              "executor": executor if executor != "local" else None, "address": address, "no-check": no_check}  # fmt: skip
-    if resume is None and not no_check:
-        _preflight(cls, plan, settings_map, trials)
+    if resume is None and not no_check:  # before anything is recorded (exit 2 if it fails)
+        before_run(cls, plan, settings_map, trials)
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
             if not no_check:  # with the settings of the first session (e.g. --connect)
-                _preflight(cls, plan, settings_map or dict(run.options.get("settings", {})), trials)
+                before_run(cls, plan, settings_map or dict(run.options.get("settings", {})), trials)
             if selection:
                 _select_rerun(store, run, selection)
             previous: str | None = run.status
@@ -323,22 +324,6 @@ def command(
             run, previous = store.run(rid), None
         return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
                         fail_fast, retries, deadline_grace, settings_map, no_bag, flags, previous, full, allow_missing, executor, address)  # fmt: skip
-
-
-def _preflight(cls: type[Backend], plan: Any, settings: dict[str, Any], trials: tuple[Any, ...]) -> None:  # fmt: skip
-    """The backend's pre-flight check (``isoplan check``) before anything is recorded: a
-    failing one prints its report and raises ``PreflightFailed`` (exit 2)."""
-    from isoplan.runner.commands.check import preflight, refuse_run
-    from isoplan.runner.results_layout import output_width
-
-    report = preflight(cls, BackendOptions(plan=plan, settings=settings), trials)
-    if report is None:
-        return
-    if not report.ok:
-        refuse_run(report, output_width())
-    click.echo(report.summary())
-    for p in report.problems:
-        click.echo(f"  {p.level} {p.key}: {p.what} (fix: {p.fix})")
 
 
 def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None, trials: tuple[Any, ...]) -> tuple[tuple[Any, ...], dict[str, Any]]:  # fmt: skip
