@@ -388,8 +388,14 @@ SMALL_PLAN = (
 )
 
 
-def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, capsys) -> None:
+def run(plan: Path, router: str, lab: str, store: Path, *extra: str) -> int:
     from isoplan.runner.cli import main
+
+    argv = ["run", str(plan), "--backend", "zenoh", "--connect", router, "--profile", lab]
+    return main([*argv, "--store", str(store), "--yes", "--accept-deviations", *extra])
+
+
+def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, capsys) -> None:
     from isoplan.runner.store import Store
 
     plan = tmp_path / "plan.yaml"
@@ -398,24 +404,7 @@ def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, ca
     store = tmp_path / "runs.db"
     server = serve(router, profile("ros2dds"))
     try:
-        rc = main(
-            [
-                "run",
-                str(plan),
-                "--backend",
-                "zenoh",
-                "--connect",
-                router,
-                "--profile",
-                bad,
-                "--store",
-                str(store),
-                "--yes",
-                "--accept-deviations",
-                "-o",
-                f"check_window={WINDOW}",
-            ]
-        )
+        rc = run(plan, router, bad, store, "-o", f"check_window={WINDOW}")
         captured = capsys.readouterr()
         assert rc == 2
         assert "DEAD" in captured.out and "error topics.ground_truth" in captured.out
@@ -424,28 +413,26 @@ def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, ca
         assert server.trials_received == 1  # the check offered the first trial; none ran
         assert server.goals_received == 0  # and never moved the robot
         # --no-check: the run starts (and its trial finds the dead ground truth)
-        rc = main(
-            [
-                "run",
-                str(plan),
-                "--backend",
-                "zenoh",
-                "--connect",
-                router,
-                "--profile",
-                bad,
-                "--store",
-                str(store),
-                "--yes",
-                "--accept-deviations",
-                "--retries",
-                "0",
-                "--no-check",
-            ]
-        )
+        rc = run(plan, router, bad, store, "--retries", "0", "--no-check")
         captured = capsys.readouterr()
     finally:
         server.stop()
     assert "pre-flight" not in captured.out
     with Store(str(store)) as st:
         assert len(st.runs()) == 1
+
+
+def test_run_checks_the_robot_then_runs(router: str, tmp_path: Path, capsys) -> None:
+    plan = tmp_path / "plan.yaml"
+    plan.write_text(SMALL_PLAN.format(plans=PLANS))
+    lab = write_profile(tmp_path, "timeouts: {reconnect: 3}\n")
+    server = serve(router, profile("ros2dds"), speed_factor=4.0)
+    try:
+        rc = run(plan, router, lab, tmp_path / "runs.db", "--allow-missing", "-o", f"check_window={WINDOW}")  # fmt: skip
+    finally:
+        server.stop()
+    out = capsys.readouterr().out.splitlines()
+    assert rc == 0
+    check = next(i for i, line in enumerate(out) if line.startswith("pre-flight OK"))
+    first = next(i for i, line in enumerate(out) if line.startswith("[1/1]"))
+    assert check < first and "completed" in out[first]

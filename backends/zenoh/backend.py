@@ -54,7 +54,7 @@ from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, AttachmentStyle, KeySc
 from .link import LinkSettings, open_session
 from .nav_client import GoalHandle, NavClient
 from .operator import Operator
-from .streams import EventStream, LatestStream, PoseStream
+from .streams import EventStream, LatestStream, PoseStream, declare_subscriber
 
 POLL = 0.01
 """s between two checks of the trial loop (wall clock)."""
@@ -229,8 +229,7 @@ class ZenohBackend(Backend):
         """rmw_zenoh: liveliness tokens for isoplan's node and every entity it declared, so
         that it appears in ``ros2 node list`` / ``ros2 topic info`` and robot code that
         publishes only to subscribers sends (``backends/zenoh/graph.py``)."""
-        from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
-        from .graph import Entity, tokens
+        from .graph import Entity, action_entities, tokens
 
         topics = self.profile.topics
         entities = [Entity("MS", topics.ground_truth, rosio.POSE_STAMPED)]
@@ -240,14 +239,7 @@ class ZenohBackend(Backend):
             entities.append(Entity("MS", self.map.topic, rosio.OCCUPANCY_GRID, latched=True))
         entities += [Entity("MS", s.topic, s.msgtype) for s in self.sensors.values()]
         for kind, client in self.nav.items():
-            base = f"{client.action}/_action"
-            entities += [
-                Entity("SC", f"{base}/send_goal", f"{kind}_SendGoal"),
-                Entity("SC", f"{base}/get_result", f"{kind}_GetResult"),
-                Entity("SC", f"{base}/cancel_goal", CANCEL_GOAL),
-                Entity("MS", f"{base}/status", GOAL_STATUS_ARRAY),
-                Entity("MS", f"{base}/feedback", f"{kind}_FeedbackMessage"),
-            ]
+            entities += action_entities(client.action, kind, server=False)
         if self._goal_pub is not None:
             entities.append(Entity("MP", topics.goal, rosio.POSE_STAMPED))
         if self._stop_pub is not None:
@@ -264,16 +256,9 @@ class ZenohBackend(Backend):
         publishers that appear later."""
         stream.key = self.keys.subscribe_key(stream.topic, stream.msgtype)
         stream.style = self.attachment
-        if latched:
-            import zenoh.ext
-
-            history = zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)
-            sub = zenoh.ext.declare_advanced_subscriber(
-                self._session, stream.key, stream, history=history
-            )
-        else:
-            sub = self._session.declare_subscriber(stream.key, stream)
-        self._entities.append(sub)
+        self._entities.append(
+            declare_subscriber(self._session, stream.key, stream, latched=latched)
+        )
         return stream
 
     def close(self) -> None:

@@ -42,6 +42,23 @@ class Entity:
     latched: bool = False
 
 
+def action_entities(action: str, action_type: str, *, server: bool) -> list[Entity]:
+    """The five entities of a navigation action ``action`` (``navigate_to_pose``) of type
+    ``action_type`` on its client's side (service clients ``SC``, subscriptions ``MS``) or
+    its server's (``SS``, publishers ``MP``)."""
+    from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
+
+    service, topic = ("SS", "MP") if server else ("SC", "MS")
+    base = f"{strip_slashes(action)}/_action"
+    return [
+        Entity(service, f"{base}/send_goal", f"{action_type}_SendGoal"),
+        Entity(service, f"{base}/get_result", f"{action_type}_GetResult"),
+        Entity(service, f"{base}/cancel_goal", CANCEL_GOAL),
+        Entity(topic, f"{base}/status", GOAL_STATUS_ARRAY),
+        Entity(topic, f"{base}/feedback", f"{action_type}_FeedbackMessage"),
+    ]
+
+
 def tokens(keys: KeyScheme, zid: str, entities: list[Entity], node: str = NODE_NAME) -> list[str]:
     """The token key expressions of isoplan's node (id 0) and ``entities`` (ids 1...)."""
     ns = mangle(keys.namespace)

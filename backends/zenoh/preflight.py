@@ -48,6 +48,7 @@ from .link import LinkSettings
 from .preflight_probes import ActionProbe, KeyLog, Probe, sample_rate
 from .preflight_report import KeyResult, Needs, PreflightReport, Problem
 from .ros_graph import GraphEntity, parse_token, ros_type_name
+from .streams import declare_subscriber
 
 __all__ = ["WINDOW", "KeyResult", "Needs", "PreflightReport", "Problem", "check_robot"]
 
@@ -116,16 +117,7 @@ class _Check:
 
     def _listen(self, result: KeyResult, latched: bool, probe: Probe | None = None) -> Probe:
         probe = probe or Probe(result, self.keys.attached)
-        if latched:  # transient local (Nav2's map): fetch the publication cache
-            import zenoh.ext
-
-            history = zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)
-            sub = zenoh.ext.declare_advanced_subscriber(
-                self.session, result.zenoh_key, probe, history=history
-            )
-        else:
-            sub = self.session.declare_subscriber(result.zenoh_key, probe)
-        self.entities.append(sub)
+        self.entities.append(declare_subscriber(self.session, result.zenoh_key, probe, latched=latched))  # fmt: skip
         return probe
 
     def _hint_keys(self, topics: list[tuple[str, str]]) -> list[str]:

@@ -98,24 +98,15 @@ def declare_robot_graph(
     """Declare the graph of a robot: ``publishers`` ``(topic, type, latched)``,
     ``subscriptions`` ``(topic, type)`` and navigation ``actions`` ``(name, action type)``,
     as rmw_zenoh (one node) or zenoh-bridge-ros2dds shows them; returns the tokens."""
-    from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
-
     zid = str(session.info.zid())  # type: ignore[attr-defined]
     publishers, subscriptions, actions = list(publishers), list(subscriptions), list(actions)
     if keys.attached:
-        from .graph import Entity, tokens
+        from .graph import Entity, action_entities, tokens
 
         entities = [Entity("MP", t, m, latched=latched) for t, m, latched in publishers]
         entities += [Entity("MS", t, m) for t, m in subscriptions]
         for name, kind in actions:
-            base = f"{name}/_action"
-            entities += [
-                Entity("SS", f"{base}/send_goal", f"{kind}_SendGoal"),
-                Entity("SS", f"{base}/get_result", f"{kind}_GetResult"),
-                Entity("SS", f"{base}/cancel_goal", CANCEL_GOAL),
-                Entity("MP", f"{base}/status", GOAL_STATUS_ARRAY),
-                Entity("MP", f"{base}/feedback", f"{kind}_FeedbackMessage"),
-            ]
+            entities += action_entities(name, kind, server=True)
         keys_ = tokens(keys, zid, entities, node=node)
     else:
         bridged = [("MP", keys.publish_key(t, m), m, latched) for t, m, latched in publishers]

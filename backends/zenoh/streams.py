@@ -23,6 +23,18 @@ from isoplan.spec.errors import BackendProtocolError
 from .keys import decode_attachment
 
 
+def declare_subscriber(session: Any, key: str, callback: Any, *, latched: bool = False) -> Any:
+    """Subscribe ``callback`` to ``key``; ``latched``: a transient-local topic (Nav2's map),
+    whose last sample lives in the bridge's or rmw_zenoh's publication cache: a zenoh-ext
+    advanced subscriber with history fetches it, also from publishers that appear later."""
+    if not latched:
+        return session.declare_subscriber(key, callback)
+    import zenoh.ext
+
+    history = zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)
+    return zenoh.ext.declare_advanced_subscriber(session, key, callback, history=history)
+
+
 class _Base:
     def __init__(self, topic: str, key: str, msgtype: str, attached: bool) -> None:
         self.topic, self.key, self.msgtype, self.attached = topic, key, msgtype, attached
