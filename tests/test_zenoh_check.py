@@ -155,6 +155,9 @@ def test_a_map_in_another_frame_than_the_goals_is_named(router: str) -> None:
     assert row(report, "topics.map").alive and row(report, "topics.map").frames == ["map"]
     (frame,) = problems(report, "topics.map")
     assert "map in frame 'map'" in frame.what and "set frame_id: map" in frame.fix
+    unnamed = check_robot(LinkSettings(connect=(router,)), profile("ros2dds", topics={"map": None}), window=0.2, needs=Needs(map=True))  # fmt: skip
+    (no_map,) = problems(unnamed, "topics.map")
+    assert "topics.map is null" in no_map.what
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)

@@ -183,6 +183,15 @@ class _Check:
                 for s in rosio.CONDITION_TOPICS
             ),
         ]
+        if self.needs.map and not topics.map:
+            self.problems.append(
+                Problem(
+                    "topics.map",
+                    "error",
+                    "the plan's mapping trials (clause 10) need the robot's map; topics.map is null",
+                    "set topics.map to the robot's map topic (Nav2: map)",
+                )
+            )
         wide = KeyLog()
         for expr in self._hint_keys([(t, m) for _, t, m, _, _ in named if t]):
             sub = self.session.declare_subscriber(expr, wide, allowed_origin=zenoh.Locality.REMOTE)

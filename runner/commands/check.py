@@ -46,10 +46,12 @@ def _state(k: Any) -> str:
     return "answers" if k.alive else "NO SERVER"
 
 
-def _type(k: Any) -> str:
-    types = k.types or []
-    text = ", ".join(t.rsplit("/", 1)[-1] for t in types) or "—"
-    if k.hashes:
+def _type(k: Any, hashes: bool) -> str:
+    """Short type names (an action's is its row's); ``hashes``: with their first 8 digits."""
+    if k.direction == "action" and not hashes:
+        return "—"
+    text = ", ".join(t.rsplit("/", 1)[-1] for t in k.types or []) or "—"
+    if hashes and k.hashes:
         text += " " + ",".join(h.removeprefix("RIHS01_")[:8] for h in k.hashes)
     return text
 
@@ -78,7 +80,7 @@ def render(report: Any, fmt: str | None, width: int) -> str:
             _rate(k),
             _figure(k.latency_ms, ".1f", "ms"),
             ",".join(k.frames) or "—",
-            _type(k),
+            _type(k, fmt == "plain"),
         )
         for k in report.keys
     ]
