@@ -97,6 +97,8 @@ def check_robot(
 
 
 class _Check:
+    """One pre-flight check on an open session (``check_robot``)."""
+
     def __init__(
         self, session: Any, link: LinkSettings, profile: LabProfile, needs: Needs, window: float
     ) -> None:
@@ -167,98 +169,17 @@ class _Check:
     # the check ----------------------------------------------------------------------------
 
     def run(self, offer: Any) -> PreflightReport:
-        import zenoh
-        from isoplan.backends.zenoh.action import NAVIGATE_THROUGH_POSES, NAVIGATE_TO_POSE
-
-        p, topics = self.profile, self.profile.topics
+        """Listen for the window, probe the goal interface, then judge every key."""
         if offer is not None:
             self._offer(offer)
-        inbound: list[tuple[KeyResult, Probe]] = []
-        named = [
-            ("topics.ground_truth", topics.ground_truth, rosio.POSE_STAMPED, True, False),
-            ("topics.odom", topics.odom, rosio.ODOMETRY, True, False),
-            ("topics.map", topics.map, rosio.OCCUPANCY_GRID, self.needs.map, True),
-            *(
-                (f"topics.{s.profile_key}", getattr(topics, s.profile_key), s.msgtype, False, False)
-                for s in rosio.CONDITION_TOPICS
-            ),
-        ]
-        if self.needs.map and not topics.map:
-            self.problems.append(
-                Problem(
-                    "topics.map",
-                    "error",
-                    "the plan's mapping trials (clause 10) need the robot's map; topics.map is null",
-                    "set topics.map to the robot's map topic (Nav2: map)",
-                )
-            )
         wide = KeyLog()
-        for expr in self._hint_keys([(t, m) for _, t, m, _, _ in named if t]):
-            sub = self.session.declare_subscriber(expr, wide, allowed_origin=zenoh.Locality.REMOTE)
-            self.entities.append(sub)
-        for key, topic, msgtype, needed, latched in named:
-            if not topic:
-                continue
-            result = KeyResult(
-                key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed
-            )
-            inbound.append((result, self._listen(result, latched)))
+        inbound = self._inbound(wide)
         tf = KeyResult("tf", "tf", self._topic_key("tf"), "in", rosio.TF_MESSAGE, False)
         tf_probe = self._listen(tf, False)
-        static = KeyResult(
-            "tf", "tf_static", self._topic_key("tf_static"), "in", rosio.TF_MESSAGE, False
-        )
+        static = KeyResult("tf", "tf_static", self._topic_key("tf_static"), "in", tf.expected_type, False)  # fmt: skip
         self._listen(static, True, tf_probe)  # transient local: both fill one tree
-        outbound: list[tuple[KeyResult, Any]] = []
-        if p.goal == "topic":
-            outbound.append(
-                (
-                    KeyResult(
-                        "topics.goal",
-                        strip_slashes(topics.goal),
-                        self.keys.publish_key(topics.goal, rosio.POSE_STAMPED),
-                        "out",
-                        rosio.POSE_STAMPED,
-                        True,
-                    ),
-                    None,
-                )
-            )
-        if topics.cmd_vel:
-            outbound.append(
-                (
-                    KeyResult(
-                        "topics.cmd_vel",
-                        strip_slashes(topics.cmd_vel),
-                        self.keys.publish_key(topics.cmd_vel, rosio.TWIST),
-                        "out",
-                        rosio.TWIST,
-                        False,
-                    ),
-                    None,
-                )
-            )
-        outbound = [(r, self._publisher(r.zenoh_key)) for r, _ in outbound]
-        actions: list[tuple[KeyResult, ActionProbe]] = []
-        if p.goal == "action":
-            todo = [
-                ("actions.navigate_to_pose", p.actions.navigate_to_pose, NAVIGATE_TO_POSE, True)
-            ]
-            if p.actions.navigate_through_poses:
-                todo.append(
-                    (
-                        "actions.navigate_through_poses",
-                        p.actions.navigate_through_poses,
-                        NAVIGATE_THROUGH_POSES,
-                        self.needs.through_poses,
-                    )
-                )
-            for key, name, kind, needed in todo:
-                probe = ActionProbe(self.session, self.keys, name, kind, p)
-                result = KeyResult(
-                    key, strip_slashes(name), probe.client.key["get_result"], "action", kind, needed
-                )
-                actions.append((result, probe))
+        outbound = [(r, self._publisher(r.zenoh_key)) for r in self._outbound()]
+        actions = self._actions()
         began = time.monotonic()
         for _, probe in actions:
             probe.start()
@@ -288,19 +209,74 @@ class _Check:
         if not heard and not self.graph:
             self._nothing_at_all()
         return PreflightReport(
-            self.link.describe(),
-            self.keys.convention,
-            self.window,
-            results,
-            self.problems,
-            self.needs,
-            len(self.graph),
-        )
+            self.link.describe(), self.keys.convention, self.window, results, self.problems,
+            self.needs, len(self.graph),
+        )  # fmt: skip
+
+    def _inbound(self, wide: KeyLog) -> list[tuple[KeyResult, Probe]]:
+        """Listen on the topics the robot publishes (and, into ``wide``, on their names
+        elsewhere); the map is needed for clause 10 only."""
+        import zenoh
+
+        topics = self.profile.topics
+        named = [
+            ("topics.ground_truth", topics.ground_truth, rosio.POSE_STAMPED, True),
+            ("topics.odom", topics.odom, rosio.ODOMETRY, True),
+            ("topics.map", topics.map, rosio.OCCUPANCY_GRID, self.needs.map),
+            *((f"topics.{s.profile_key}", getattr(topics, s.profile_key), s.msgtype, False) for s in rosio.CONDITION_TOPICS),
+        ]  # fmt: skip
+        if self.needs.map and not topics.map:
+            self.problems.append(
+                Problem(
+                    "topics.map",
+                    "error",
+                    "the plan's mapping trials (clause 10) need the robot's map; topics.map is null",
+                    "set topics.map to the robot's map topic (Nav2: map)",
+                )
+            )
+        for expr in self._hint_keys([(t, m) for _, t, m, _ in named if t]):
+            sub = self.session.declare_subscriber(expr, wide, allowed_origin=zenoh.Locality.REMOTE)
+            self.entities.append(sub)
+        inbound = []
+        for key, topic, msgtype, needed in named:
+            if topic:
+                r = KeyResult(key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed)  # fmt: skip
+                inbound.append((r, self._listen(r, latched=msgtype == rosio.OCCUPANCY_GRID)))
+        return inbound
+
+    def _outbound(self) -> list[KeyResult]:
+        """The keys isoplan publishes on: the goal topic (``goal: topic``) and ``cmd_vel``."""
+        topics, out = self.profile.topics, []
+        if self.profile.goal == "topic":
+            key = self.keys.publish_key(topics.goal, rosio.POSE_STAMPED)
+            out.append(KeyResult("topics.goal", strip_slashes(topics.goal), key, "out", rosio.POSE_STAMPED, True))  # fmt: skip
+        if topics.cmd_vel:
+            key = self.keys.publish_key(topics.cmd_vel, rosio.TWIST)
+            out.append(KeyResult("topics.cmd_vel", strip_slashes(topics.cmd_vel), key, "out", rosio.TWIST, False))  # fmt: skip
+        return out
+
+    def _actions(self) -> list[tuple[KeyResult, ActionProbe]]:
+        """``goal: action``: a probe per navigation action; NavigateThroughPoses is needed
+        for continuous paths only."""
+        from .action import NAVIGATE_THROUGH_POSES, NAVIGATE_TO_POSE
+
+        p = self.profile
+        if p.goal != "action":
+            return []
+        todo = [("actions.navigate_to_pose", p.actions.navigate_to_pose, NAVIGATE_TO_POSE, True)]
+        if p.actions.navigate_through_poses:
+            todo.append(("actions.navigate_through_poses", p.actions.navigate_through_poses, NAVIGATE_THROUGH_POSES, self.needs.through_poses))  # fmt: skip
+        out = []
+        for key, name, kind, needed in todo:
+            probe = ActionProbe(self.session, self.keys, name, kind, p)
+            key_expr = probe.client.key["get_result"]
+            out.append((KeyResult(key, strip_slashes(name), key_expr, "action", kind, needed), probe))  # fmt: skip
+        return out
 
     def _publisher(self, key: str) -> Any:
         import zenoh
 
-        # never put on; REMOTE: this session's own "**" subscriber does not count as a match
+        # never put on; REMOTE: this session's own subscribers do not count as a match
         pub = self.session.declare_publisher(key, allowed_destination=zenoh.Locality.REMOTE)
         self.entities.append(pub)
         return pub
