@@ -258,26 +258,51 @@ def test_needs_follow_the_plan() -> None:
     assert Needs.of(None, ()) == Needs()
 
 
-def _clock(recv_s: np.ndarray, stamp_s: np.ndarray) -> list[str]:
-    """The clock problems ``_Check`` finds for these receive times and stamps."""
-    c = _Check.__new__(_Check)
-    c.problems = []
+def judged(recv_s: np.ndarray, stamp_s: np.ndarray, needs: Needs | None = None, **kw: object):
+    """The ground-truth row and problems ``_Check`` makes of these receive times and stamps
+    (s; a stamp 0 is an unstamped sample)."""
+    c = _Check(None, LinkSettings(), LabProfile(**kw), needs or Needs(), WINDOW)
     r = KeyResult("topics.ground_truth", "gt", "gt", "in", "x", True)
     recv, stamps = (np.round(a * 1e9).astype(np.int64).tolist() for a in (recv_s, stamp_s))
-    latency = (np.asarray(recv) - np.asarray(stamps)) / 1e9
-    c._judge_clock(r, latency, recv, stamps)
-    return [p.what for p in c.problems]
+    r.samples = len(recv)
+    c._judge_timing(r, recv, stamps)
+    return r, c.problems
+
+
+T = 1_700_000_000.0 + np.arange(0.0, 2.0, 0.01)
+"""2 s of a 100 Hz publisher."""
 
 
 def test_clock_warnings() -> None:
-    t = 1_700_000_000.0 + np.arange(0.0, 2.0, 0.01)
-    assert _clock(t, t - 0.002) == []  # 2 ms latency
-    (ahead,) = _clock(t, t + 0.05)
-    assert "50.0 ms ahead" in ahead
-    (behind,) = _clock(t, t - 3.0)
-    assert "3.00 s behind" in behind
-    (pace,) = _clock(t, t[0] + (t - t[0]) * 6.0)
-    assert "advance 6.00 s per s" in pace
+    assert judged(T, T - 0.002)[1] == []  # 2 ms latency
+    r, _ = judged(T, T - 0.002)
+    assert r.latency_ms == pytest.approx(2.0, abs=1e-3) and r.rate_clock == "stamp"
+    (ahead,) = judged(T, T + 0.05)[1]
+    assert "50.0 ms ahead" in ahead.what and ahead.level == "warning"
+    (behind,) = judged(T, T - 3.0)[1]
+    assert "3.00 s behind" in behind.what
+    (pace,) = judged(T, T[0] + (T - T[0]) * 6.0)[1]
+    assert "advance 6.00 s per s" in pace.what
+
+
+def test_rates_gaps_and_needs_of_the_ground_truth() -> None:
+    r, found = judged(T, T, Needs(ground_truth_hz=10.0, declared_hz=100.0))
+    assert r.rate_hz == pytest.approx(100.0) and r.rate_resolution_hz == pytest.approx(100.0 / 199)
+    assert found == []
+    # a 0.6 s hole in the capture stamps: longer than ground_truth_gap (0.5 s)
+    holed = np.concatenate([T[:50], T[110:]])
+    r, found = judged(holed, holed)
+    assert r.max_gap_s == pytest.approx(0.61)
+    assert [p.level for p in found] == ["error"] and "ground_truth_gap 0.5 s" in found[0].what
+    # 5 Hz: below clause 8's 10 Hz, and not the declared 100 Hz
+    slow = T[::20]
+    r, found = judged(slow, slow, Needs(ground_truth_hz=10.0, declared_hz=100.0))
+    assert r.rate_hz == pytest.approx(5.0)
+    assert [(p.level, "clause 8" in p.what) for p in found] == [("error", True), ("warning", False)]
+    # unstamped: the receive clock (as ros2 topic hz), and a warning naming the stamps
+    r, found = judged(T, np.zeros_like(T))
+    assert r.rate_clock == "receive" and r.rate_hz == pytest.approx(100.0) and r.latency_ms is None
+    assert [p.level for p in found] == ["warning"] and "unstamped" in found[0].what
 
 
 def test_tokens_of_both_conventions_parse() -> None:
