@@ -237,6 +237,16 @@ def test_nothing_on_the_network_names_the_bridge(router: str) -> None:
     assert not any(k.alive for k in report.keys)
 
 
+def test_names_that_are_not_ros_names_are_named(router: str) -> None:
+    topics = {"ground_truth": "mocap?pose", "odom": "od*m"}
+    report = check(router, profile("ros2dds", topics=topics, actions={"navigate_to_pose": "nav#"}))
+    named = {p.key: p for p in report.errors}
+    for key in ("topics.ground_truth", "topics.odom", "actions.navigate_to_pose"):
+        assert "is not a ROS name" in named[key].what, named
+    with pytest.raises(BackendUnavailable, match="Zenoh refused the pre-flight check"):
+        check(router, profile("ros2dds", namespace="robot#1"))
+
+
 def test_an_unreachable_router_is_a_clear_error() -> None:
     link = LinkSettings(connect=(free_endpoint(),), open_timeout=1.0)
     with pytest.raises(BackendUnavailable, match="no Zenoh router or robot answers there"):

@@ -28,6 +28,7 @@ continuous paths.
 from __future__ import annotations
 
 import contextlib
+import re
 import time
 from collections.abc import Iterable
 from typing import Any
@@ -61,6 +62,8 @@ STALE_LIMIT = 1.0
 PACE_LIMIT = 0.05
 """Relative difference between the publisher's clock and this PC's over the window above
 which the clocks run at different paces (simulated time, a drifting clock)."""
+ROS_NAME = re.compile(r"[A-Za-z0-9_]+(/[A-Za-z0-9_]+)*")
+"""A topic or action name as isoplan puts it in a key (no leading slash)."""
 SETTLE = 1.0
 """s (wall clock) between a simulated robot's reply to the trial offer and the window: the
 world was built while its loop stood still, and its clock catches up (up to 0.5 s;
@@ -90,8 +93,13 @@ def check_robot(
             f"{exc}\nno Zenoh router or robot answers there: start the router (zenohd, "
             "rmw_zenohd, or zenoh-bridge-ros2dds with -l), or fix --connect"
         ) from exc
+    import zenoh
+
     try:
         return _Check(session, link, profile, needs, window).run(offer)
+    except zenoh.ZError as exc:
+        reason = str(exc).split(" at /")[0]  # drop zenoh's Rust source location
+        raise BackendUnavailable(f"Zenoh refused the pre-flight check: {reason}") from exc
     finally:
         session.close()
 
@@ -121,6 +129,21 @@ class _Check:
         probe = probe or Probe(result, self.keys.attached)
         self.entities.append(declare_subscriber(self.session, result.zenoh_key, probe, latched=latched))  # fmt: skip
         return probe
+
+    def _valid(self, key: str, name: str) -> bool:
+        """Whether ``name`` (the profile's ``key``) is a ROS name isoplan can put in a Zenoh
+        key; if not, the problem is named and the key is not listened on."""
+        if ROS_NAME.fullmatch(strip_slashes(name)):
+            return True
+        self.problems.append(
+            Problem(
+                key,
+                "error",
+                f"{name!r} is not a ROS name (letters, digits, _ and / only)",
+                f"fix {key} in the lab profile ('ros2 topic list' / 'ros2 action list' on the robot)",
+            )
+        )
+        return False
 
     def _hint_keys(self, topics: list[tuple[str, str]]) -> list[str]:
         """Key expressions that hear the profile's topics under any namespace (and, with
@@ -234,23 +257,23 @@ class _Check:
                     "set topics.map to the robot's map topic (Nav2: map)",
                 )
             )
-        for expr in self._hint_keys([(t, m) for _, t, m, _ in named if t]):
+        named = [n for n in named if n[1] and self._valid(n[0], n[1])]
+        for expr in self._hint_keys([(t, m) for _, t, m, _ in named]):
             sub = self.session.declare_subscriber(expr, wide, allowed_origin=zenoh.Locality.REMOTE)
             self.entities.append(sub)
         inbound = []
         for key, topic, msgtype, needed in named:
-            if topic:
-                r = KeyResult(key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed)  # fmt: skip
-                inbound.append((r, self._listen(r, latched=msgtype == rosio.OCCUPANCY_GRID)))
+            r = KeyResult(key, strip_slashes(topic), self._topic_key(topic), "in", msgtype, needed)
+            inbound.append((r, self._listen(r, latched=msgtype == rosio.OCCUPANCY_GRID)))
         return inbound
 
     def _outbound(self) -> list[KeyResult]:
         """The keys isoplan publishes on: the goal topic (``goal: topic``) and ``cmd_vel``."""
         topics, out = self.profile.topics, []
-        if self.profile.goal == "topic":
+        if self.profile.goal == "topic" and self._valid("topics.goal", topics.goal):
             key = self.keys.publish_key(topics.goal, rosio.POSE_STAMPED)
             out.append(KeyResult("topics.goal", strip_slashes(topics.goal), key, "out", rosio.POSE_STAMPED, True))  # fmt: skip
-        if topics.cmd_vel:
+        if topics.cmd_vel and self._valid("topics.cmd_vel", topics.cmd_vel):
             key = self.keys.publish_key(topics.cmd_vel, rosio.TWIST)
             out.append(KeyResult("topics.cmd_vel", strip_slashes(topics.cmd_vel), key, "out", rosio.TWIST, False))  # fmt: skip
         return out
@@ -268,6 +291,8 @@ class _Check:
             todo.append(("actions.navigate_through_poses", p.actions.navigate_through_poses, NAVIGATE_THROUGH_POSES, self.needs.through_poses))  # fmt: skip
         out = []
         for key, name, kind, needed in todo:
+            if not self._valid(key, name):
+                continue
             probe = ActionProbe(self.session, self.keys, name, kind, p)
             key_expr = probe.client.key["get_result"]
             out.append((KeyResult(key, strip_slashes(name), key_expr, "action", kind, needed), probe))  # fmt: skip
