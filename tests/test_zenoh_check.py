@@ -266,6 +266,8 @@ def test_needs_follow_the_plan() -> None:
     pose = Needs.of(plan, compile_plan(plan).trials)
     assert pose.ground_truth_hz is None and not pose.map
     assert Needs.of(None, ()) == Needs()
+    assert needs.describe().endswith("also ground truth >= 10 Hz (clause 8), NavigateThroughPoses (continuous paths)")  # fmt: skip
+    assert Needs().describe().startswith("no plan given")
 
 
 def judged(recv_s: np.ndarray, stamp_s: np.ndarray, needs: Needs | None = None, **kw: object):

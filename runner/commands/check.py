@@ -72,6 +72,7 @@ def render(report: Any, fmt: str | None, width: int) -> str:
         f"pre-flight of {report.link}, {report.convention} keys, {report.window_s:g} s window",
         width,
     )
+    lines += wrap(report.needs.describe(), width)
     headers = ("key", "state", "rate", "latency", "frame", "type")
     cells = [
         (
