@@ -90,9 +90,9 @@ def test_every_key_alive_with_its_rate_frame_and_type(router: str, convention: s
         assert action.alive and "MISSING" not in action.detail, action.detail
         assert action.types == [action.expected_type]
     assert row(report, "topics.cmd_vel").alive  # the robot subscribes: a stop reaches it
-    # the map of a pose world is not published: its publisher is declared, not needed
-    (dead_map,) = problems(report, "topics.map", "warning")
-    assert "dead publisher" in dead_map.what
+    # the map of a pose world is not published: its publisher is declared
+    (no_map,) = problems(report, "topics.map", "warning")
+    assert "sent no map yet" in no_map.what
     assert "0 of" not in report.summary() and report.summary().startswith("pre-flight OK")
 
 
@@ -109,6 +109,22 @@ def test_a_dead_key_is_named_with_its_fix(router: str, convention: str) -> None:
     assert "set topics.odom: odom if that is the one" in dead.fix  # the robot's Odometry
     assert not row(report, "topics.odom").alive
     assert "FAILED" in report.summary() and "topics.odom" in report.summary()
+
+
+@pytest.mark.parametrize("convention", CONVENTIONS)
+def test_a_dead_publisher_is_named(router: str, convention: str) -> None:
+    server = serve(router, profile(convention))
+    server.inject({"mocap_silence": 20 * WINDOW})  # the mocap node is up, its data is not
+    try:
+        report = check(router, profile(convention), needs=Needs(map=True))
+    finally:
+        server.stop()
+    (dead,) = problems(report, "topics.ground_truth")
+    who = "sim_robot" if convention == "rmw_zenoh" else "a ROS node behind zenoh-bridge-ros2dds"
+    assert dead.what.startswith(f"dead publisher: {who} declares vrpn_mocap/robot/pose")
+    assert "ros2 topic hz /vrpn_mocap/robot/pose" in dead.fix
+    # a declared map not sent yet is a SLAM node before it maps: trials wait for it
+    assert not problems(report, "topics.map") and problems(report, "topics.map", "warning")
 
 
 @pytest.mark.parametrize("convention", CONVENTIONS)
@@ -293,8 +309,8 @@ def test_clock_warnings() -> None:
     assert "50.0 ms ahead" in ahead.what and ahead.level == "warning"
     (behind,) = judged(T, T - 3.0)[1]
     assert "3.00 s behind" in behind.what
-    (pace,) = judged(T, T[0] + (T - T[0]) * 6.0)[1]
-    assert "advance 6.00 s per s" in pace.what
+    r, (pace,) = judged(T, T[0] + (T - T[0]) * 6.0)
+    assert "advance 6.00 s per s" in pace.what and r.latency_ms is None
 
 
 def test_rates_gaps_and_needs_of_the_ground_truth() -> None:

@@ -457,6 +457,15 @@ class _Check:
                     }
                 )
             )
+            if r.key == "topics.map":  # a SLAM node publishes once it maps; trials wait
+                self._problem(
+                    r,
+                    f"{who} declares {r.name} but sent no map yet (none in its cache either)",
+                    "fine for a SLAM node that publishes once it maps (mapping trials wait "
+                    "for a fresh map); a map_server's map would be here: check it",
+                    level="warning",
+                )
+                return
             self._problem(
                 r,
                 f"dead publisher: {who} declares {r.name} but sent nothing in {self.window:g} s",
@@ -627,6 +636,8 @@ class _Check:
                 np.polyfit(r_s, (np.asarray(stamps, dtype=np.int64) - stamps[0]) / 1e9, 1)[0]
             )
         if abs(pace - 1.0) > PACE_LIMIT:
+            r.latency_ms = r.latency_p95_ms = None  # not a delay: two clocks apart
+            r.detail = f"stamp clock at {pace:.2f}x this PC's"
             self._problem(
                 r,
                 f"{r.name} stamps advance {pace:.2f} s per s of this PC's clock",
