@@ -394,6 +394,11 @@ def test_check_command_formats_and_exit_codes(router: str, tmp_path: Path, capsy
             "topics.odom",
             "actions.navigate_to_pose",
         }
+        rc = main(["check", "--connect", router, "--profile", good, "--window", str(WINDOW), "--format", "plain", "--width", "60"])  # fmt: skip
+        plain = capsys.readouterr().out
+        assert rc == 0 and max(len(line) for line in plain.splitlines()) <= 60
+        assert "topics.ground_truth (0/vrpn_mocap/robot/pose/*/*): alive;" in plain
+        assert "stamp clock" in " ".join(plain.split()) and "(key)" in plain
         bad = write_profile(tmp_path, "convention: rmw_zenoh\ntopics: {ground_truth: mocap/pose}\n")
         rc = main(
             [

@@ -10,7 +10,7 @@ type; whether the goal interface answers; the fix for each problem found. With a
 its trials need (clause 8's ground-truth rate, clause 10's map...) decides which problems fail
 the check, and its first trial is offered on the emulated operator channel so that a
 simulated robot builds its world. ``isoplan run`` performs the same check before its first
-trial (:func:`preflight`). The check itself is the backend's (``Backend.preflight``; zenoh:
+trial (:func:`before_run`). The check itself is the backend's (``Backend.preflight``; zenoh:
 ``backends/zenoh/preflight.py``); this module lays its report out.
 
 Exit status: 0 everything the plan needs is fine (warnings allowed), 1 a problem was found,
