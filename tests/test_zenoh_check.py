@@ -437,6 +437,8 @@ def test_check_command_rejects_bad_input(tmp_path: Path, capsys) -> None:
     assert "convention" in capsys.readouterr().err
     assert main(["check", "--backend", "tests.fakes:FakeBackend"]) == 2
     assert "no pre-flight check" in capsys.readouterr().err
+    assert main(["check", "-o", "check_window=soon"]) == 2
+    assert "check_window expects seconds" in capsys.readouterr().err
     rc = main(["check", "--connect", free_endpoint(), "-o", "open_timeout=1"])
     assert rc == 2
     err = capsys.readouterr().err

@@ -153,14 +153,23 @@ class ZenohBackend(Backend):
     def preflight(cls, options: BackendOptions, trials: Any, *, window: float | None = None) -> Any:
         """The pre-flight check of the robot for ``trials`` (``isoplan check``, and ``run``
         before its first trial): ``backends/zenoh/preflight.py``."""
+        from isoplan.spec.errors import UsageError
+
         from .preflight import WINDOW, Needs, check_robot
 
         trials = list(trials)
+        given = options.settings.get("check_window", WINDOW)
+        try:
+            window = window or float(given)
+        except ValueError:
+            raise UsageError(f"-o check_window expects seconds, got {given!r}") from None
+        if not 0 < window < math.inf:
+            raise UsageError(f"-o check_window expects a positive number of seconds, got {given!r}")
         return check_robot(
             LinkSettings.from_settings(options.settings),
             resolve_profile(options),
             needs=Needs.of(options.plan, trials),
-            window=window or float(options.settings.get("check_window", WINDOW)),
+            window=window,
             offer=trials[0] if trials else None,
         )
 
