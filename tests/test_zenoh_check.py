@@ -216,6 +216,9 @@ def test_a_wrong_ros_distro_is_named(router: str) -> None:
     assert gt.alive and gt.hashes == ["TypeHashNotSupported"]
     (hash_,) = problems(report, "topics.ground_truth")
     assert "set ros_distro: humble" in hash_.fix
+    # Humble's navigators answer with an empty result, which Jazzy's types do not read
+    (action,) = problems(report, "actions.navigate_to_pose")
+    assert "set ros_distro" in action.fix
     assert not report.ok
 
 

@@ -714,7 +714,10 @@ class _Check:
         r.latency_ms = probe.round_trip_ms
         served = dict(probe.matching)
         name = self.keys._topic(r.name)
-        servers = [e for e in self.graph if e.kind in ("SS", "AS") and e.name.startswith(name)]
+        servers = [
+            e for e in self.graph
+            if e.kind in ("SS", "AS") and (e.name == name or e.name.startswith(name + "/"))
+        ]  # fmt: skip
         if self.keys.attached:  # send_goal: from the graph, when the robot declares one
             ros_graph = any(e.source == "rmw_zenoh" for e in self.graph)
             served["send_goal"] = (
@@ -731,12 +734,15 @@ class _Check:
         )
         r.type_source = "graph" if r.types else ""
         r.publishers = len({e.node or e.source for e in servers})
-        if probe.error:
+        if probe.error and probe.undecodable:
             self._problem(
                 r,
                 f"{r.name}: {probe.error}",
                 f"the robot's navigator speaks another distribution: set ros_distro (now {self.profile.ros_distro!r})",
             )
+            return
+        if probe.error:
+            self._problem(r, f"{r.name}: {probe.error}", "check the navigator's log on the robot")
             return
         missing = [part for part, ok in served.items() if ok is False]
         if not probe.answered or missing:

@@ -143,6 +143,8 @@ class ActionProbe(threading.Thread):
         self.answered = False
         self.round_trip_ms: float | None = None
         self.error = ""
+        self.undecodable = False
+        """The error is a reply that does not decode (another distribution's types)."""
 
     def _ask(self, part: str, request: Any, response: str) -> bool:
         from isoplan.spec.errors import BackendProtocolError, TrialAborted
@@ -150,7 +152,9 @@ class ActionProbe(threading.Thread):
         try:
             return self.client._call(part, request, response) is not None
         except (BackendProtocolError, TrialAborted) as exc:
-            self.error = self.error or str(exc)
+            if not self.error:
+                self.error = str(exc)
+                self.undecodable = isinstance(exc, BackendProtocolError)
             return False
 
     def run(self) -> None:
