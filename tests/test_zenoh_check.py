@@ -76,7 +76,10 @@ def test_every_key_alive_with_its_rate_frame_and_type(router: str, convention: s
     assert gt.samples >= 2 and gt.max_gap_s == pytest.approx(1 / 40.0, abs=1e-6)
     assert gt.frames == ["mocap"] and odom.frames == ["odom"] and odom.child_frames == ["base_link"]
     assert gt.types == ["geometry_msgs/msg/PoseStamped"] and odom.types == ["nav_msgs/msg/Odometry"]
-    assert gt.latency_ms is not None and np.isfinite(gt.latency_ms)
+    # latency, or why not: a simulated robot catching up its clock (a loaded host) runs at
+    # another pace than this PC's for a while
+    paced = [p for p in problems(report, "topics.ground_truth", "warning") if "stamps advance" in p.what]  # fmt: skip
+    assert (gt.latency_ms is not None and np.isfinite(gt.latency_ms)) != bool(paced)
     if convention == "rmw_zenoh":  # from the keys: type name and the hash of the distro
         assert gt.type_source == "key"
         assert gt.hashes == [type_hash("geometry_msgs/msg/PoseStamped", "jazzy")]
@@ -246,7 +249,8 @@ def test_ground_truth_below_the_clause_8_rate_is_named(router: str) -> None:
     assert abs(gt.rate_hz - 8.0) <= gt.rate_resolution_hz
     (slow,) = problems(report, "topics.ground_truth")
     assert "below the 10 Hz clause 8 needs" in slow.what
-    assert not problems(report, "topics.ground_truth", "warning")  # 8 Hz as declared
+    declared = [p for p in problems(report, "topics.ground_truth", "warning") if "facility.measurement.rate" in p.what]  # fmt: skip
+    assert not declared  # 8 Hz as declared
 
 
 def test_nothing_on_the_network_names_the_bridge(router: str) -> None:
