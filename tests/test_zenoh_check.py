@@ -485,11 +485,17 @@ def test_run_refuses_to_start_on_a_failing_check(router: str, tmp_path: Path, ca
         # --no-check: the run starts (and its trial finds the dead ground truth)
         rc = run(plan, router, bad, store, "--retries", "0", "--no-check")
         captured = capsys.readouterr()
+        assert "pre-flight" not in captured.out
+        with Store(str(store)) as st:
+            (before,) = st.runs()
+        # resuming checks again, and a failing check leaves the run as it was
+        resumed = run(plan, router, bad, store, "--resume", "last", "-o", f"check_window={WINDOW}")  # fmt: skip
+        assert resumed == 2 and "the run is not started" in capsys.readouterr().err
     finally:
         server.stop()
-    assert "pre-flight" not in captured.out
     with Store(str(store)) as st:
-        assert len(st.runs()) == 1
+        (after,) = st.runs()
+    assert (after.id, after.status, after.resumes) == (before.id, before.status, before.resumes)
 
 
 def test_run_checks_the_robot_then_runs(router: str, tmp_path: Path, capsys) -> None:
