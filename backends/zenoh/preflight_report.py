@@ -27,11 +27,13 @@ class Needs:
     def describe(self) -> str:
         """One line: what fails the check beyond ground truth, odometry and goals."""
         if not self.plan:
-            return "no plan given: ground truth, odometry and the goal interface are needed"
+            return (
+                "no plan given: ground truth, odometry (if named) and the goal interface are needed"
+            )
         extra = [f"ground truth >= {self.ground_truth_hz:g} Hz (clause 8)"] if self.ground_truth_hz else []  # fmt: skip
         extra += ["the map (clause 10)"] if self.map else []
         extra += ["NavigateThroughPoses (continuous paths)"] if self.through_poses else []
-        return "the plan needs ground truth, odometry and the goal interface" + (
+        return "the plan needs ground truth, odometry (if named) and the goal interface" + (
             f"; also {', '.join(extra)}" if extra else ""
         )
 
