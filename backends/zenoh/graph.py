@@ -7,7 +7,7 @@ sends while it has subscribers) from liveliness tokens::
         [/<topic>/<DDS type>/<type hash>/<QoS>]
 
 with ``/`` written ``%`` inside a name (``/`` alone: ``%``), kinds ``NN`` (node), ``MP``
-(publisher), ``MS`` (subscription), ``SC`` (service client) and the QoS as rmw_zenoh
+(publisher), ``MS`` (subscription), ``SC`` (service client), ``SS`` (service server) and the QoS as rmw_zenoh
 writes it: ``::,10:,:,:,,`` for the default (reliable, volatile, keep last 10),
 ``:1:,1:,:,:,,`` for transient local, depth 1 (Nav2's map).
 """
@@ -21,7 +21,7 @@ from .keys import KeyScheme, dds_type_name, strip_slashes, type_hash
 NODE_NAME = "isoplan"
 DEFAULT_QOS = "::,10:,:,:,,"
 LATCHED_QOS = ":1:,1:,:,:,,"
-KINDS = ("NN", "MP", "MS", "SC")
+KINDS = ("NN", "MP", "MS", "SC", "SS")
 
 
 def mangle(name: str) -> str:
@@ -40,6 +40,23 @@ class Entity:
     msgtype: str
     """ROS type (message, or service for ``SC``)."""
     latched: bool = False
+
+
+def action_entities(action: str, action_type: str, *, server: bool) -> list[Entity]:
+    """The five entities of a navigation action ``action`` (``navigate_to_pose``) of type
+    ``action_type`` on its client's side (service clients ``SC``, subscriptions ``MS``) or
+    its server's (``SS``, publishers ``MP``)."""
+    from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
+
+    service, topic = ("SS", "MP") if server else ("SC", "MS")
+    base = f"{strip_slashes(action)}/_action"
+    return [
+        Entity(service, f"{base}/send_goal", f"{action_type}_SendGoal"),
+        Entity(service, f"{base}/get_result", f"{action_type}_GetResult"),
+        Entity(service, f"{base}/cancel_goal", CANCEL_GOAL),
+        Entity(topic, f"{base}/status", GOAL_STATUS_ARRAY),
+        Entity(topic, f"{base}/feedback", f"{action_type}_FeedbackMessage"),
+    ]
 
 
 def tokens(keys: KeyScheme, zid: str, entities: list[Entity], node: str = NODE_NAME) -> list[str]:
