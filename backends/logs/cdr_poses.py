@@ -204,7 +204,7 @@ def _verify(rec: np.void) -> None:
 
 # --- TFMessage ------------------------------------------------------------------------
 
-TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+TF_MESSAGE = rosio.TF_MESSAGE
 
 TfPart = tuple[np.ndarray, np.ndarray, np.ndarray]
 """Samples of one TF edge: header stamps and log times (ns), values (n, 7) tx, ty, tz, qx,
