@@ -68,6 +68,10 @@ class Backend(ABC):
     capabilities: ClassVar[frozenset[Capability]]
     parallel: ClassVar[bool] = False
     """True when several worker processes may each run their own instance (``--jobs N``)."""
+    ships: ClassVar[bool] = False
+    """True when the world is where the run is started (a log file): in ``--jobs N`` and
+    ``--executor ray`` runs the driver opens the one instance and a worker gets, per trial,
+    only :meth:`detach` of it (docs/scale.md, "What is shipped to the workers")."""
     operator: ClassVar[bool] = True
     """True when a person performs the set-up steps (prompted); False for simulators."""
     world: ClassVar[str] = "physical"
@@ -107,6 +111,11 @@ class Backend(ABC):
         carry what was observed so far as ``exc.record`` (a ``TrialRecord``), which the
         runner keeps with the attempt (never in the results unless it is a robot failure).
         """
+
+    def detach(self, trial: Trial) -> Backend:
+        """(``ships`` backends, after ``open``) A small picklable backend that executes
+        ``trial`` on a worker without this one's world: what the trial needs, nothing more."""
+        raise NotImplementedError(f"backend '{self.name}' does not ship its trials")
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release everything ``open`` acquired. Idempotent."""

@@ -40,31 +40,58 @@ HARD_KILL_SLACK = 30.0
 """Seconds past a trial's deadline after which the parent kills an unresponsive worker."""
 
 
-def open_worker_backend(factory: BackendFactory) -> tuple[Backend, OperatorLine]:
+Work = tuple[str, Backend | None]
+"""What a worker gets per trial: the trial's JSON and, for a backend that ships its trials
+(``Backend.ships``), the detached backend that executes it (``Backend.detach``)."""
+
+
+class Shipper:
+    """The driver's side of the work: for a backend that ships its trials, the one instance
+    opened here (a replay backend reads its log once) and each trial detached from it."""
+
+    def __init__(self, factory: BackendFactory) -> None:
+        self.source = _open(factory()) if factory.backend_class().ships else None
+
+    def work(self, trial: Trial) -> Work:
+        return trial.to_json(), None if self.source is None else self.source.detach(trial)
+
+    def close(self) -> None:
+        if self.source is not None:
+            self.source.close()
+
+
+def open_worker_backend(factory: BackendFactory) -> tuple[Backend | None, OperatorLine]:
     """Open a backend in a worker (a ``--jobs`` process or a Ray task): nobody to ask, so
-    the backend's own requests are confirmed at once (``auto``)."""
+    the backend's own requests are confirmed at once (``auto``). None for a backend that
+    ships its trials: each comes with its own."""
     line = OperatorLine(auto_asker("auto"))
-    return _open(factory(line)), line
+    return None if factory.backend_class().ships else _open(factory(line)), line
 
 
 def worker_results(
-    backend: Backend,
+    backend: Backend | None,
     line: OperatorLine,
     factory: BackendFactory,
     settings: RunSettings,
-    trials: Iterable[Trial],
+    work: Iterable[Work],
 ) -> Iterator[TrialResult]:
-    """Execute ``trials`` one after the other in a worker, exactly as a serial run does
-    (``execute_trial``: set-up auto-confirmed, retries, deadline); closes the backend."""
+    """Execute the trials of ``work`` one after the other in a worker, exactly as a serial
+    run does (``execute_trial``: set-up auto-confirmed, retries, deadline), on ``backend``
+    or on the one shipped with the trial; closes the backends."""
     confirm = auto_confirmer("auto")
     try:
-        for trial in trials:
-            result, backend = execute_trial(
-                backend, trial, settings, confirm, restart=lambda: _open(factory(line)), line=line
-            )
+        for text, shipped in work:
+            trial = Trial.from_json(text)
+            if shipped is None:
+                assert backend is not None
+                result, backend = execute_trial(backend, trial, settings, confirm, restart=lambda: _open(factory(line)), line=line)  # fmt: skip
+            else:
+                result, used = execute_trial(_open(shipped), trial, settings, confirm, restart=lambda s=shipped: _open(s), line=line)  # fmt: skip
+                used.close()
             yield result
     finally:
-        backend.close()
+        if backend is not None:
+            backend.close()
 
 
 def failure_text(exc: BaseException) -> str:
@@ -72,9 +99,9 @@ def failure_text(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
-def _received(conn: Connection) -> Iterator[Trial]:
+def _received(conn: Connection) -> Iterator[Work]:
     while (message := conn.recv()) is not None:
-        yield Trial.from_json(message)
+        yield message
 
 
 def _worker_main(conn: Connection, factory: BackendFactory, settings: RunSettings) -> None:
@@ -156,13 +183,22 @@ class WorkerPool:
         self.settings = settings
         self._ctx = mp.get_context("spawn")
         self._workers: list[_Worker] = []
+        self._shipper: Shipper | None = None
 
     def __enter__(self) -> WorkerPool:
         for _ in range(self.settings.jobs):
             self._workers.append(self._spawn())
+        try:
+            self._shipper = Shipper(self.factory)  # while the workers start
+        except BaseException:
+            self.__exit__()
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._shipper is not None:
+            self._shipper.close()
+            self._shipper = None
         for w in self._workers:
             if w.process.is_alive():
                 try:
@@ -220,7 +256,7 @@ class WorkerPool:
                     if w.ready and w.trial is None and queue:
                         w.trial, w.since = queue.popleft(), time.monotonic()
                         observer.trial_started(w.trial)
-                        w.conn.send(w.trial.to_json())
+                        w.conn.send(self._shipper.work(w.trial))
             busy = [w for w in self._workers if w.trial is not None or not w.ready]
             if not busy or (
                 controller.stop_requested and all(w.trial is None for w in self._workers)

@@ -5,7 +5,9 @@ generator: it opens one backend, runs a batch of trials with the same ``worker_r
 loop as a ``--jobs`` worker (``execute_trial``: retries, deadline, auto-confirmation) and
 yields each result the moment it ends, so the driver stores every trial as it ends. What is
 shipped: the backend factory (the validated plan and the backend settings) once into the
-object store, and each batch as trial JSON (``Trial.to_json``).
+object store, and each batch as trial JSON (``Trial.to_json``), with, for a backend that
+ships its trials (replay: the driver reads the log once), each trial's detached backend
+(``Backend.detach``: its slice of the log), so a worker needs no file of the driver's.
 
 Guarantees, the same as local runs: only the driver writes the store, so a trial is stored
 once; a worker that dies (or overruns its deadline and is killed) costs the trial it was
@@ -44,6 +46,8 @@ from isoplan.runner.outcomes import TrialResult
 from isoplan.runner.pool import (
     HARD_KILL_SLACK,
     LostAttempts,
+    Shipper,
+    Work,
     failure_text,
     lost_reason,
     open_worker_backend,
@@ -101,6 +105,10 @@ def connect(address: str | None, jobs: int) -> bool:
     if ray.is_initialized():
         return False
     where = f"the Ray cluster at {address}" if address else "a local Ray"
+    if address == "auto" and os.environ.get("RAY_ADDRESS"):
+        # Ray's own rule for 'auto', resolved here so that the address is checked like one given
+        address = os.environ["RAY_ADDRESS"]
+        where = f"the Ray cluster at {address} (RAY_ADDRESS, --address auto)"
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if address is None:
         kwargs |= {"num_cpus": jobs or os.cpu_count() or 1, "include_dashboard": False}
@@ -110,8 +118,10 @@ def connect(address: str | None, jobs: int) -> bool:
             kwargs = {}  # Ray Client takes neither: the worker logs stay on the cluster
     try:
         ray.init(address=address, **kwargs)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
-        raise BackendUnavailable(f"cannot start or reach {where}: {exc}") from exc
+    except ImportError as exc:  # Ray Client's grpcio
+        raise UsageError(f"{where}: Ray Client needs {exc.name or exc}: {INSTALL_HINT}") from exc
+    except Exception as exc:  # Ray raises what its transport raises (grpc, OSError, ...)
+        raise BackendUnavailable(f"cannot start or reach {where}: {_exit_detail(exc)}") from exc
     return True
 
 
@@ -129,24 +139,32 @@ def _check_reachable(address: str, where: str) -> None:
         ) from exc
 
 
-def run_batch(factory: BackendFactory, settings: RunSettings, batch: list[str]) -> Iterator[Any]:
+def run_batch(factory: BackendFactory, settings: RunSettings, batch: list[Work]) -> Iterator[Any]:
     """The body of a Ray task: ``("ready", pid, versions)`` once the backend is open (or
     ``("fatal", text)``), then ``("result", TrialResult)`` per trial as it ends."""
     from isoplan import __version__
 
     try:
         backend, line = open_worker_backend(factory)
+        version = str(factory.backend_class().version)
     except Exception as exc:
         yield ("fatal", failure_text(exc))
         return
-    yield ("ready", os.getpid(), (__version__, str(backend.version)))
-    for result in worker_results(backend, line, factory, settings, map(Trial.from_json, batch)):
+    yield ("ready", os.getpid(), (__version__, version))
+    for result in worker_results(backend, line, factory, settings, batch):
         yield ("result", result)
+
+
+def run_batch_whole(factory: BackendFactory, settings: RunSettings, batch: list[Work]) -> list[Any]:  # fmt: skip
+    """``run_batch`` for Ray Client (``ray://``), which has no streaming generators: the same
+    messages, returned together when the task ends."""
+    return list(run_batch(factory, settings, batch))
 
 
 @dataclass
 class _Task:
-    """One batch in flight: its generator and the trials not yet received (the first runs)."""
+    """One batch in flight: its generator (or, under Ray Client, its one result) and the
+    trials not yet received (the first runs)."""
 
     stream: Any
     waiting: deque[Trial]
@@ -164,20 +182,36 @@ class RayExecutor:
         self.settings = settings
         self.started_local = False
         self.slots = 1
+        self.whole = False
+        """Ray Client: a task returns its batch's results at its end (not streamed)."""
         self._trial_seconds: float | None = None
+        self._shipper: Shipper | None = None
+        self._alone: set[str] = set()
+        """Trials of a whole batch lost with its worker: which one was running is unknown,
+        so each runs in a task of its own (and loses an attempt if that worker dies too)."""
 
     def __enter__(self) -> RayExecutor:
         self.ray = ray = import_ray()
         self.started_local = connect(self.settings.address, self.settings.jobs)
-        cpus = int(ray.cluster_resources().get("CPU", 0))
-        if cpus < 1:
-            raise BackendUnavailable("the Ray cluster has no CPU to run trials on")
-        self.slots = min(self.settings.jobs, cpus) if self.settings.jobs else cpus
-        self._remote = ray.remote(num_cpus=1, max_retries=0)(run_batch)
-        self._factory_ref = ray.put(self.factory)
+        self.whole = ray.util.client.ray.is_connected()
+        try:
+            cpus = int(ray.cluster_resources().get("CPU", 0))
+            if cpus < 1:
+                raise BackendUnavailable("the Ray cluster has no CPU to run trials on")
+            self.slots = min(self.settings.jobs, cpus) if self.settings.jobs else cpus
+            body = run_batch_whole if self.whole else run_batch
+            self._remote = ray.remote(num_cpus=1, max_retries=0)(body)
+            self._factory_ref = ray.put(self.factory)
+            self._shipper = Shipper(self.factory)
+        except BaseException:
+            self.__exit__()
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:
+        if self._shipper is not None:
+            self._shipper.close()
+            self._shipper = None
         if self.started_local:
             self.ray.shutdown()
 
@@ -194,24 +228,38 @@ class RayExecutor:
         old = self._trial_seconds
         self._trial_seconds = seconds if old is None else 0.8 * old + 0.2 * seconds
 
-    def _submit(self, queue: deque[Trial], observer: Observer) -> _Task:
-        batch = [queue.popleft() for _ in range(self.batch_size(len(queue)))]
-        stream = self._remote.remote(self._factory_ref, self.settings, [t.to_json() for t in batch])
+    def _submit(self, queue: deque[Trial], observer: Observer, shipper: Shipper) -> _Task:
+        n = 1 if queue[0].trial_id in self._alone else self.batch_size(len(queue))
+        batch = [queue.popleft() for _ in range(n)]
+        stream = self._remote.remote(self._factory_ref, self.settings, [shipper.work(t) for t in batch])  # fmt: skip
         observer.trial_started(batch[0])
         return _Task(stream, deque(batch))
+
+    def _overdue(self, task: _Task) -> bool:
+        """Past the deadline of its running trial + ``HARD_KILL_SLACK``, timed from its
+        backend's opening (a busy cluster may queue a task long); a whole batch, from its
+        submission, past the deadlines of all its trials."""
+        if self.whole:
+            budget = sum(deadline_for(t, self.settings) for t in task.waiting)
+        elif task.pid is not None and task.waiting:
+            budget = deadline_for(task.waiting[0], self.settings)
+        else:
+            return False
+        return time.monotonic() - task.since > budget + HARD_KILL_SLACK
 
     def run(
         self, trials: Sequence[Trial], controller: StopController, observer: Observer
     ) -> Iterator[TrialResult]:
         """Execute ``trials`` on the cluster; yield each result as it arrives."""
-        ray = self.ray
+        ray, shipper = self.ray, self._shipper
+        assert shipper is not None, "run() inside the executor's with-block"
         queue: deque[Trial] = deque(trials)
         lost = LostAttempts(self.settings.retries)
         tasks: list[_Task] = []
         try:
             while True:
                 while queue and len(tasks) < self.slots and not controller.stop_requested:
-                    tasks.append(self._submit(queue, observer))
+                    tasks.append(self._submit(queue, observer, shipper))
                 if not tasks:
                     return
                 with controller.interruptible():
@@ -219,14 +267,22 @@ class RayExecutor:
                 for task in list(tasks):
                     if task.stream in ready:
                         yield from self._receive(task, tasks, queue, lost, controller, observer)
-                    # timed from its backend's opening: a busy cluster may queue a task long
-                    elif task.pid is not None and task.waiting and time.monotonic() - task.since > deadline_for(task.waiting[0], self.settings) + HARD_KILL_SLACK:  # fmt: skip
+                    elif self._overdue(task):
                         ray.cancel(task.stream, force=True)
                         tasks.remove(task)
-                        yield from _lose(task, lost_reason("hung", None), queue, lost)
+                        yield from self._lost(task, lost_reason("hung", None), queue, lost)
         finally:
             for task in tasks:  # abandoned (second Ctrl-C, SIGTERM, error): they stay pending
                 ray.cancel(task.stream, force=True)
+
+    def _lost(self, task: _Task, reason: str, queue: deque[Trial], lost: LostAttempts) -> Iterator[TrialResult]:  # fmt: skip
+        """A task ended without its trials. Streamed: its running trial loses an attempt.
+        Whole batch of several: nobody knows which ran, so each is requeued to run alone."""
+        if self.whole and len(task.waiting) > 1:
+            self._alone.update(t.trial_id for t in task.waiting)
+            queue.extendleft(reversed(task.waiting))
+            return
+        yield from _lose(task, reason, queue, lost)
 
     def _receive(
         self,
@@ -239,7 +295,7 @@ class RayExecutor:
     ) -> Iterator[TrialResult]:
         ray = self.ray
         try:
-            message = ray.get(next(task.stream))
+            messages = ray.get(task.stream) if self.whole else [ray.get(next(task.stream))]
         except StopIteration:
             tasks.remove(task)
             yield from _lose(task, "Ray task ended before its batch", queue, lost)
@@ -247,8 +303,25 @@ class RayExecutor:
         except ray.exceptions.RayError as exc:
             tasks.remove(task)
             who = f"Ray worker (pid {task.pid})" if task.pid else "Ray worker"
-            yield from _lose(task, f"{who} died ({_exit_detail(exc)})", queue, lost)
+            yield from self._lost(task, f"{who} died ({_exit_detail(exc)})", queue, lost)
             return
+        if self.whole:
+            tasks.remove(task)  # ended: everything it ran is in ``messages``
+            self._measured((time.monotonic() - task.since) / max(len(task.waiting), 1))
+        for message in messages:
+            yield from self._message(task, message, lost)
+        if self.whole:
+            yield from _lose(task, "Ray task ended before its batch", queue, lost)
+        elif controller.stop_requested and task.waiting:
+            # Ctrl-C once: the trial that just ended was this task's current one; the rest
+            # of its batch stays pending (rerun on --resume)
+            ray.cancel(task.stream, force=True)
+            tasks.remove(task)
+        elif task.waiting and messages[0][0] == "result":
+            observer.trial_started(task.waiting[0])
+
+    def _message(self, task: _Task, message: Any, lost: LostAttempts) -> Iterator[TrialResult]:
+        """One message of a task: the backend is open (versions checked), or a result."""
         kind, payload = message[0], message[1]
         stamp = time.monotonic()
         if kind == "fatal":
@@ -260,16 +333,11 @@ class RayExecutor:
             return
         result: TrialResult = payload
         task.waiting.popleft()
-        self._measured(stamp - task.since)
+        if not self.whole:
+            self._measured(stamp - task.since)
         task.since = stamp
+        self._alone.discard(result.trial.trial_id)
         yield lost.merge(result)
-        if controller.stop_requested and task.waiting:
-            # Ctrl-C once: the trial that just ended was this task's current one; the rest
-            # of its batch stays pending (rerun on --resume)
-            ray.cancel(task.stream, force=True)
-            tasks.remove(task)
-        elif task.waiting:
-            observer.trial_started(task.waiting[0])
 
 
 def _lose(task: _Task, reason: str, queue: deque[Trial], lost: LostAttempts) -> Iterator[TrialResult]:  # fmt: skip

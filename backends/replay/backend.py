@@ -4,7 +4,9 @@
 trials: by isoplan's trial markers when the bag has them, by a manifest when the log is a
 ``.yaml`` file, otherwise automatically by standstills (which needs the schedule:
 ``settings["schedule"]``, else the plan is compiled). ``execute(trial)`` only slices and
-returns; a trial the log does not hold raises ``TrialAborted`` (infrastructure error).
+returns; a trial the log does not hold raises ``TrialAborted`` (infrastructure error). In
+``--jobs N`` and ``--executor ray`` runs the driver opens it once and ships each worker the
+trial's slice of the log (``detach``, :mod:`isoplan.backends.replay.ship`).
 """
 
 from __future__ import annotations
@@ -34,7 +36,8 @@ class ReplayBackend(Backend):
     capabilities: ClassVar[frozenset[Capability]] = frozenset(Capability)
     """Every clause and observation a log can carry; what a given log lacks is reported per
     trial (e.g. a mapping trial without a map is an infrastructure error)."""
-    parallel: ClassVar[bool] = False
+    parallel: ClassVar[bool] = True
+    ships: ClassVar[bool] = True
     operator: ClassVar[bool] = False
     world: ClassVar[str] = "recording"
 
@@ -99,14 +102,24 @@ class ReplayBackend(Backend):
             raise BackendUnavailable("automatic segmentation needs a non-empty schedule")
         return trials
 
-    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
-        """The record of ``trial`` from its segment; ``TrialAborted`` if the log lacks it."""
+    def _segment(self, trial: Trial) -> Segment:
+        """The segment of ``trial``; ``TrialAborted`` if the log lacks it."""
         seg = self.segments.get(trial.trial_id)
         if seg is None:
             raise TrialAborted(f"trial {trial.trial_id} is not in the log {self.options.settings.get('log')} (it holds {len(self.segments)} trials)")  # fmt: skip
         if not isinstance(seg, Segment):
             raise TrialAborted(f"trial {trial.trial_id}: {seg}")
-        return build_record(trial, seg, self.profile)
+        return seg
+
+    def execute(self, trial: Trial, *, deadline: float) -> TrialRecord:
+        """The record of ``trial`` from its segment; ``TrialAborted`` if the log lacks it."""
+        return build_record(trial, self._segment(trial), self.profile)
+
+    def detach(self, trial: Trial) -> Backend:
+        """What a worker needs to execute ``trial``: its slice of the log (or why none)."""
+        from isoplan.backends.replay.ship import ShippedTrial
+
+        return ShippedTrial.of(trial, self._segment, self.profile)
 
     def close(self) -> None:
         self._cache.clear()
