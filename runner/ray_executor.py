@@ -26,6 +26,7 @@ Ray is an optional extra (``pip install 'isoplan[ray]'``), imported only here.
 
 from __future__ import annotations
 
+import ipaddress
 import math
 import os
 import socket
@@ -99,16 +100,18 @@ def connect(address: str | None, jobs: int) -> bool:
     Raises:
         BackendUnavailable: the address does not answer, or Ray cannot start.
     """
-    if address is None:
-        os.environ.setdefault(LOOPBACK_ENV, "0")  # a Ray of our own: loopback only
-    ray = import_ray()
-    if ray.is_initialized():
-        return False
     where = f"the Ray cluster at {address}" if address else "a local Ray"
     if address == "auto" and os.environ.get("RAY_ADDRESS"):
         # Ray's own rule for 'auto', resolved here so that the address is checked like one given
         address = os.environ["RAY_ADDRESS"]
         where = f"the Ray cluster at {address} (RAY_ADDRESS, --address auto)"
+    if address is None or _loopback(address):
+        # a Ray of our own, or a head on 127.0.0.1: else Ray swaps 127.0.0.1 for the host's
+        # address, where such a head does not listen, and retries for ever
+        os.environ.setdefault(LOOPBACK_ENV, "0")
+    ray = import_ray()
+    if ray.is_initialized():
+        return False
     kwargs: dict[str, Any] = {"log_to_driver": False, "configure_logging": False}
     if address is None:
         kwargs |= {"num_cpus": jobs or os.cpu_count() or 1, "include_dashboard": False}
@@ -125,14 +128,33 @@ def connect(address: str | None, jobs: int) -> bool:
     return True
 
 
+def _host_port(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of ``HOST:PORT`` or ``ray://HOST:PORT``; None for what Ray resolves
+    itself (``auto``, a name without a port) and reports on."""
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if address == "auto" or not sep or not port.isdigit():
+        return None
+    return host.strip("[]"), int(port)
+
+
+def _loopback(address: str) -> bool:
+    """True for an address on this host's loopback interface (127.0.0.1, ::1, localhost)."""
+    where = _host_port(address)
+    if where is None:
+        return False
+    try:
+        return where[0] == "localhost" or ipaddress.ip_address(where[0]).is_loopback
+    except ValueError:  # a host name
+        return False
+
+
 def _check_reachable(address: str, where: str) -> None:
     """Fail in seconds on an address that does not answer (Ray itself retries for minutes)."""
-    host_port = address.removeprefix("ray://")
-    host, sep, port = host_port.rpartition(":")
-    if address == "auto" or not sep or not port.isdigit():
-        return  # Ray resolves 'auto' and names itself, and reports what it cannot parse
+    host_port = _host_port(address)
+    if host_port is None:
+        return
     try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT).close()
+        socket.create_connection(host_port, timeout=CONNECT_TIMEOUT).close()
     except OSError as exc:
         raise BackendUnavailable(
             f"cannot reach {where}: {exc.strerror or exc} (is the cluster up? `ray status` on its head)"
