@@ -50,7 +50,12 @@ class Shipper:
     opened here (a replay backend reads its log once) and each trial detached from it."""
 
     def __init__(self, factory: BackendFactory) -> None:
-        self.source = _open(factory()) if factory.backend_class().ships else None
+        self.factory = factory
+        self.source: Backend | None = None
+
+    def open(self) -> None:
+        if self.factory.backend_class().ships:
+            self.source = _open(self.factory())
 
     def work(self, trial: Trial) -> Work:
         return trial.to_json(), None if self.source is None else self.source.detach(trial)
@@ -58,6 +63,7 @@ class Shipper:
     def close(self) -> None:
         if self.source is not None:
             self.source.close()
+            self.source = None
 
 
 def open_worker_backend(factory: BackendFactory) -> tuple[Backend | None, OperatorLine]:
@@ -183,22 +189,20 @@ class WorkerPool:
         self.settings = settings
         self._ctx = mp.get_context("spawn")
         self._workers: list[_Worker] = []
-        self._shipper: Shipper | None = None
+        self._shipper = Shipper(factory)
 
     def __enter__(self) -> WorkerPool:
         for _ in range(self.settings.jobs):
             self._workers.append(self._spawn())
         try:
-            self._shipper = Shipper(self.factory)  # while the workers start
+            self._shipper.open()  # while the workers start
         except BaseException:
             self.__exit__()
             raise
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._shipper is not None:
-            self._shipper.close()
-            self._shipper = None
+        self._shipper.close()
         for w in self._workers:
             if w.process.is_alive():
                 try:

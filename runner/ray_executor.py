@@ -124,7 +124,10 @@ def connect(address: str | None, jobs: int) -> bool:
     except ImportError as exc:  # Ray Client's grpcio
         raise UsageError(f"{where}: Ray Client needs {exc.name or exc}: {INSTALL_HINT}") from exc
     except Exception as exc:  # Ray raises what its transport raises (grpc, OSError, ...)
-        raise BackendUnavailable(f"cannot start or reach {where}: {_exit_detail(exc)}") from exc
+        hint = " (Ray Client: see docs/scale.md, 'Addresses')" if address and address.startswith("ray://") else ""  # fmt: skip
+        raise BackendUnavailable(
+            f"cannot start or reach {where}: {_exit_detail(exc)}{hint}"
+        ) from exc
     return True
 
 
@@ -207,7 +210,7 @@ class RayExecutor:
         self.whole = False
         """Ray Client: a task returns its batch's results at its end (not streamed)."""
         self._trial_seconds: float | None = None
-        self._shipper: Shipper | None = None
+        self._shipper = Shipper(factory)
         self._alone: set[str] = set()
         """Trials of a whole batch lost with its worker: which one was running is unknown,
         so each runs in a task of its own (and loses an attempt if that worker dies too)."""
@@ -224,16 +227,14 @@ class RayExecutor:
             body = run_batch_whole if self.whole else run_batch
             self._remote = ray.remote(num_cpus=1, max_retries=0)(body)
             self._factory_ref = ray.put(self.factory)
-            self._shipper = Shipper(self.factory)
+            self._shipper.open()
         except BaseException:
             self.__exit__()
             raise
         return self
 
     def __exit__(self, *exc: object) -> None:
-        if self._shipper is not None:
-            self._shipper.close()
-            self._shipper = None
+        self._shipper.close()
         if self.started_local:
             self.ray.shutdown()
 
@@ -250,10 +251,10 @@ class RayExecutor:
         old = self._trial_seconds
         self._trial_seconds = seconds if old is None else 0.8 * old + 0.2 * seconds
 
-    def _submit(self, queue: deque[Trial], observer: Observer, shipper: Shipper) -> _Task:
+    def _submit(self, queue: deque[Trial], observer: Observer) -> _Task:
         n = 1 if queue[0].trial_id in self._alone else self.batch_size(len(queue))
         batch = [queue.popleft() for _ in range(n)]
-        stream = self._remote.remote(self._factory_ref, self.settings, [shipper.work(t) for t in batch])  # fmt: skip
+        stream = self._remote.remote(self._factory_ref, self.settings, [self._shipper.work(t) for t in batch])  # fmt: skip
         observer.trial_started(batch[0])
         return _Task(stream, deque(batch))
 
@@ -273,15 +274,16 @@ class RayExecutor:
         self, trials: Sequence[Trial], controller: StopController, observer: Observer
     ) -> Iterator[TrialResult]:
         """Execute ``trials`` on the cluster; yield each result as it arrives."""
-        ray, shipper = self.ray, self._shipper
-        assert shipper is not None, "run() inside the executor's with-block"
+        ray = self.ray
+        where = self.settings.address or "a local Ray started for the run"
+        observer.note(f"executor: Ray, {self.slots} tasks at once on {where}")
         queue: deque[Trial] = deque(trials)
         lost = LostAttempts(self.settings.retries)
         tasks: list[_Task] = []
         try:
             while True:
                 while queue and len(tasks) < self.slots and not controller.stop_requested:
-                    tasks.append(self._submit(queue, observer, shipper))
+                    tasks.append(self._submit(queue, observer))
                 if not tasks:
                     return
                 with controller.interruptible():
@@ -405,6 +407,4 @@ def ray_results(
     if not pending:
         return
     with RayExecutor(factory, settings) as executor:
-        where = settings.address or "a local Ray started for the run"
-        observer.note(f"executor: Ray, {executor.slots} tasks at once on {where}")
         yield from executor.run(pending, controller, observer)

@@ -10,9 +10,11 @@ each record from the slice of the log the driver shipped it, without the log fil
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import pickle
+import shutil
 import signal
 import socket
 import subprocess
@@ -87,7 +89,9 @@ def head() -> Iterator[Head]:
            "--node-ip-address", "127.0.0.1", "--port", str(gcs), "--ray-client-server-port", str(client),
            "--include-dashboard", "false", "--disable-usage-stats", "--temp-dir", str(tmp),
            *[x for kv in ports.items() for x in kv]]  # fmt: skip
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {LOOPBACK_ENV: "0"}
+    # without GRPC_ENABLE_FORK_SUPPORT=false the Ray Client server often fails to fork the
+    # server of a new client ("Initialization failure from server"; docs/scale.md)
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {LOOPBACK_ENV: "0", "GRPC_ENABLE_FORK_SUPPORT": "false"}  # fmt: skip
     with open(tmp / "head.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)  # fmt: skip
     try:
@@ -99,17 +103,13 @@ def head() -> Iterator[Head]:
         yield Head(f"127.0.0.1:{gcs}", f"ray://127.0.0.1:{client}")
     finally:
         os.killpg(proc.pid, signal.SIGTERM)
-        try:
+        with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(15)
-        except subprocess.TimeoutExpired:
-            pass
         for pid in _ours(proc.pid, tmp):
-            try:
+            with contextlib.suppress(OSError):
                 os.kill(pid, signal.SIGKILL)
-            except OSError:
-                pass
         proc.wait()
-        subprocess.run(["rm", "-rf", str(tmp)], check=False)
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def _plan(tmp: Path, trials: int) -> Path:
@@ -272,7 +272,9 @@ def test_a_trial_slice_keeps_what_its_record_is_built_from() -> None:
     t = np.concatenate([[-200.0, -100.0], np.arange(1.0, 5.0, 0.01), np.arange(5.0, 8.0, 0.5), [30.0, 40.0]])  # fmt: skip
     x = np.clip(t - 1.0, 0.0, 4.0)
     poses = np.column_stack([x, np.zeros_like(x), np.zeros_like(x)])
-    gt = Track((t * s).astype(np.int64), poses, "facility", ("facility", "robot"), event_driven=True)
+    gt = Track(
+        (t * s).astype(np.int64), poses, "facility", ("facility", "robot"), event_driven=True
+    )
     odom = Track(gt.t_ns.copy(), poses + 0.01, "odom")
     grid = [OccupancyGrid(np.full((4, 4), v, np.int8), 0.05, (0.0, 0.0, 0.0)) for v in (0, 50, 100, 7)]  # fmt: skip
     rec = Recording(
@@ -281,7 +283,11 @@ def test_a_trial_slice_keeps_what_its_record_is_built_from() -> None:
         odometry=odom,
         events=[Stamped(int(k * s), {"kind": "contact", "detail": str(k)}) for k in (-1, 2, 9)],
         maps=[Stamped(int(k * s), g) for k, g in zip((-5, 3, 6, 20), grid, strict=True)],
-        conditions={"temperature_degC": [Stamped(int(k * s), v) for k, v in ((-50, 20.0), (4, 21.0), (25, 22.0))]},  # fmt: skip
+        conditions={
+            "temperature_degC": [
+                Stamped(int(k * s), v) for k, v in ((-50, 20.0), (4, 21.0), (25, 22.0))
+            ]
+        },  # fmt: skip
         topics={"ground_truth": "/amcl_pose"},
         notes=["a note"],
     )
