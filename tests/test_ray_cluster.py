@@ -28,12 +28,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from fakes import make_trial
+from fakes import make_factory, make_schedule, make_trial, run_fake
 from isoplan.runner.cli import main
+from isoplan.runner.execute import RunSettings
 from isoplan.runner.ray_executor import LOOPBACK_ENV
 from isoplan.runner.store import Store
 
-ROOT = Path(__file__).resolve().parents[1]
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
 START_TIMEOUT = 180.0
 """Seconds the head may take to open its ports (a loaded 2-core machine)."""
 
@@ -91,7 +93,8 @@ def head() -> Iterator[Head]:
            *[x for kv in ports.items() for x in kv]]  # fmt: skip
     # without GRPC_ENABLE_FORK_SUPPORT=false the Ray Client server often fails to fork the
     # server of a new client ("Initialization failure from server"; docs/scale.md)
-    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {LOOPBACK_ENV: "0", "GRPC_ENABLE_FORK_SUPPORT": "false"}  # fmt: skip
+    # PYTHONPATH: the workers import tests/fakes.py (a cluster imports what its nodes have)
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"} | {LOOPBACK_ENV: "0", "GRPC_ENABLE_FORK_SUPPORT": "false", "PYTHONPATH": str(HERE)}  # fmt: skip
     with open(tmp / "head.log", "w") as log:
         proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)  # fmt: skip
     try:
@@ -204,6 +207,26 @@ def test_replay_on_ray_client_and_in_two_jobs_stores_what_one_job_stores(head: H
     assert sum("is not in the log" in (r[2] or "") for r in rows) == 2
     for name in ("two", "client"):
         _assert_same_run(stores["one"], stores[name])
+
+
+def test_a_worker_lost_with_a_ray_client_batch_reruns_its_trials_alone(head: Head, tmp_path: Path) -> None:  # fmt: skip
+    """Under Ray Client a batch's results come when it ends: a worker dying in a batch of two
+    (16 trials, 2 slots) leaves it unknown which trial ran, so both rerun in tasks of their
+    own; the crashing one loses one attempt there, and every trial is stored once."""
+    trials = make_schedule(16)
+    factory = make_factory("fakes:FakeBackend", {"order:1": ["crash", "crash"]}, state_dir=str(tmp_path))  # fmt: skip
+    settings = RunSettings(executor="ray", address=head.client)
+    store, rid, summary, _ = run_fake(tmp_path, trials, factory, settings)
+    rows = store.trials(rid)
+    assert summary.status == "completed" and all(r.outcome == "completed" for r in rows)
+    assert sorted(r.trial_id for r in rows) == sorted(t.trial_id for t in trials)
+    assert [r.attempts for r in rows] == [1] + [2] + [1] * 14
+    history = store.attempts(rid, rows[1].trial_id)
+    assert [a["outcome"] for a in history] == ["infrastructure_error", "completed"]
+    assert history[0]["reason"].startswith("Ray worker"), history[0]["reason"]
+    ran = {t.trial_id: (tmp_path / t.trial_id).stat().st_size for t in trials}  # executions
+    assert ran[rows[1].trial_id] == 3  # the batch, then alone: crash, then ok
+    assert ran[rows[0].trial_id] == 2  # its result was lost with the batch: run again
 
 
 @pytest.mark.parametrize("how", ["ray://", "auto"])
