@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +26,16 @@ def _run(plan: Path, store: Path, *extra: str) -> str:
     assert main(["run", str(plan), "--store", str(store), "--accept-deviations", "--yes", *extra]) == 0  # fmt: skip
     with Store(str(store)) as db:
         return db.runs()[-1].id
+
+
+def _wait_until_ready(plan: Path, router: str, sim: subprocess.Popen) -> None:  # type: ignore[type-arg]
+    """``isoplan check`` until the starting sim-robot passes it (the run's own pre-flight
+    would refuse a robot that is still building its world); its windows are wall clock, so
+    on a loaded machine this takes a few of them, bounded by a generous deadline."""
+    deadline = time.monotonic() + 180.0
+    while main(["check", str(plan), "--backend", "zenoh", "--connect", router, "--format", "plain"]) != 0:  # fmt: skip
+        assert sim.poll() is None, "sim-robot exited before it was ready"
+        assert time.monotonic() < deadline, "sim-robot never passed isoplan check"
 
 
 def test_zenoh_run_replays_to_identical_metrics(router: str, tmp_path: Path) -> None:
@@ -47,6 +58,7 @@ def test_zenoh_run_replays_to_identical_metrics(router: str, tmp_path: Path) -> 
         env={**os.environ},
     )
     try:
+        _wait_until_ready(plan, router, sim)
         live_id = _run(plan, tmp_path / "zenoh.db", "--backend", "zenoh", "--connect", router, "--retries", "0")  # fmt: skip
     finally:
         sim.terminate()
