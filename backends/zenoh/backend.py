@@ -54,7 +54,7 @@ from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, AttachmentStyle, KeySc
 from .link import LinkSettings, open_session
 from .nav_client import GoalHandle, NavClient
 from .operator import Operator
-from .streams import EventStream, LatestStream, PoseStream
+from .streams import EventStream, LatestStream, PoseStream, declare_subscriber
 
 POLL = 0.01
 """s between two checks of the trial loop (wall clock)."""
@@ -149,6 +149,30 @@ class ZenohBackend(Backend):
         self.observer: EventStream | None = None
         self._prepared: _TrialRun | None = None
 
+    @classmethod
+    def preflight(cls, options: BackendOptions, trials: Any, *, window: float | None = None) -> Any:
+        """The pre-flight check of the robot for ``trials`` (``isoplan check``, and ``run``
+        before its first trial): ``backends/zenoh/preflight.py``."""
+        from isoplan.spec.errors import UsageError
+
+        from .preflight import WINDOW, Needs, check_robot
+
+        trials = list(trials)
+        given = options.settings.get("check_window", WINDOW)
+        try:
+            window = window or float(given)
+        except ValueError:
+            raise UsageError(f"-o check_window expects seconds, got {given!r}") from None
+        if not 0 < window < math.inf:
+            raise UsageError(f"-o check_window expects a positive number of seconds, got {given!r}")
+        return check_robot(
+            LinkSettings.from_settings(options.settings),
+            resolve_profile(options),
+            needs=Needs.of(options.plan, trials),
+            window=window,
+            offer=trials[0] if trials else None,
+        )
+
     # --- lifecycle --------------------------------------------------------------------
 
     def open(self) -> None:
@@ -214,8 +238,7 @@ class ZenohBackend(Backend):
         """rmw_zenoh: liveliness tokens for isoplan's node and every entity it declared, so
         that it appears in ``ros2 node list`` / ``ros2 topic info`` and robot code that
         publishes only to subscribers sends (``backends/zenoh/graph.py``)."""
-        from .action import CANCEL_GOAL, GOAL_STATUS_ARRAY
-        from .graph import Entity, tokens
+        from .graph import Entity, action_entities, tokens
 
         topics = self.profile.topics
         entities = [Entity("MS", topics.ground_truth, rosio.POSE_STAMPED)]
@@ -225,14 +248,7 @@ class ZenohBackend(Backend):
             entities.append(Entity("MS", self.map.topic, rosio.OCCUPANCY_GRID, latched=True))
         entities += [Entity("MS", s.topic, s.msgtype) for s in self.sensors.values()]
         for kind, client in self.nav.items():
-            base = f"{client.action}/_action"
-            entities += [
-                Entity("SC", f"{base}/send_goal", f"{kind}_SendGoal"),
-                Entity("SC", f"{base}/get_result", f"{kind}_GetResult"),
-                Entity("SC", f"{base}/cancel_goal", CANCEL_GOAL),
-                Entity("MS", f"{base}/status", GOAL_STATUS_ARRAY),
-                Entity("MS", f"{base}/feedback", f"{kind}_FeedbackMessage"),
-            ]
+            entities += action_entities(client.action, kind, server=False)
         if self._goal_pub is not None:
             entities.append(Entity("MP", topics.goal, rosio.POSE_STAMPED))
         if self._stop_pub is not None:
@@ -249,16 +265,9 @@ class ZenohBackend(Backend):
         publishers that appear later."""
         stream.key = self.keys.subscribe_key(stream.topic, stream.msgtype)
         stream.style = self.attachment
-        if latched:
-            import zenoh.ext
-
-            history = zenoh.ext.HistoryConfig(detect_late_publishers=True, max_samples=1)
-            sub = zenoh.ext.declare_advanced_subscriber(
-                self._session, stream.key, stream, history=history
-            )
-        else:
-            sub = self._session.declare_subscriber(stream.key, stream)
-        self._entities.append(sub)
+        self._entities.append(
+            declare_subscriber(self._session, stream.key, stream, latched=latched)
+        )
         return stream
 
     def close(self) -> None:
