@@ -18,9 +18,9 @@ import signal
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 from isoplan.backends.base import Backend, BackendOptions
@@ -426,7 +426,10 @@ def run_schedule(
     """Execute the run's pending trials, store each as it ends, then compute the results.
 
     The schedule is read from the store (``create_run`` put it there), so a fresh run and a
-    resumed one take the same path; committed trials are skipped. Returns the summary;
+    resumed one take the same path; committed trials are skipped. The pending trials are
+    streamed from the store in segments (``stepping.segments``), so a schedule of any
+    allowed size runs in bounded memory; one executor (this process, ``jobs`` workers or
+    Ray) serves every segment, opened at the first trial to run. Returns the summary;
     the run's status is ``completed``, ``interrupted`` (signal or operator) or ``stopped``
     (fail-fast). ``confirm`` confirms the set-up steps and ``ask`` answers the backend's own
     requests (``BackendOptions.operator``); both confirm automatically (``auto``) by default.
@@ -435,29 +438,32 @@ def run_schedule(
     controller = controller or StopController()
     confirm = confirm or auto_confirmer("auto")
     ask = ask or auto_asker("auto")
-    rows = store.trials(run_id)
-    schedule = [r.trial() for r in rows]
-    pending = [t for r, t in zip(rows, schedule, strict=True) if r.outcome in (None, Outcome.SKIPPED.value)]  # fmt: skip
-    observer.start(len(rows), store.counts(run_id))
+    counts = store.counts(run_id)
+    observer.start(sum(counts.values()), counts)
+    pending = (r.trial() for r in store.iter_trials(run_id, to_run=True))
+    stairs = functools.cache(lambda: stepping.Staircases(r.trial() for r in store.iter_trials(run_id, clause="narrow_passage")))  # fmt: skip
     status, message = "completed", ""
     try:
-        stairs = stepping.Staircases(schedule)
-        for segment in stepping.segments(pending, stairs):  # clause 9: widest first
-            if controller.stop_requested:
-                break
-            todo = _step_down(store, run_id, segment, stairs, observer)
-            if not todo:
-                continue
-            for result in _results(todo, factory, settings, confirm, ask, controller, observer):
-                result = apply_conditions(result, check)
-                store.store_trial(run_id, result)
-                if bag is not None:
-                    bag.write_trial(result)
-                observer.trial_finished(result)
-                if settings.fail_fast and result.outcome is not Outcome.COMPLETED:
-                    status = "stopped"
-                    message = f"fail-fast: trial {result.trial.trial_id} ended {result.outcome.value}"  # fmt: skip
-                    controller.request_stop()
+        with ExitStack() as opened:
+            executor = None
+            for segment in stepping.segments(pending):  # clause 9: widest first
+                if controller.stop_requested:
+                    break
+                todo = _step_down(store, run_id, segment, stairs, observer)
+                if not todo:
+                    continue
+                if executor is None:
+                    executor = opened.enter_context(_executor(factory, settings, confirm, ask, observer))  # fmt: skip
+                for result in executor.run(todo, controller, observer):
+                    result = apply_conditions(result, check)
+                    store.store_trial(run_id, result)
+                    if bag is not None:
+                        bag.write_trial(result)
+                    observer.trial_finished(result)
+                    if settings.fail_fast and result.outcome is not Outcome.COMPLETED:
+                        status = "stopped"
+                        message = f"fail-fast: trial {result.trial.trial_id} ended {result.outcome.value}"  # fmt: skip
+                        controller.request_stop()
         if controller.stop_requested and status == "completed":
             status = "interrupted"
             message = f"interrupted by {controller.signal_name or 'request'}"
@@ -470,8 +476,7 @@ def run_schedule(
         observer.stop()
     counts = store.counts(run_id)
     summary = RunSummary(run_id, status, counts, [], message)
-    rerun = [r for r in store.trials(run_id) if r.outcome == Outcome.SKIPPED.value and not stepping.is_stepped_over(r.outcome, r.reason)]  # fmt: skip
-    if counts.get("pending", 0) == 0 and not rerun:
+    if counts.get("pending", 0) == 0 and not any(not stepping.is_stepped_over(r.outcome, r.reason) for r in store.iter_trials(run_id, to_run=True)):  # fmt: skip
         summary.status = "completed"  # every trial is stored, however the loop ended
         summary.metrics = compute_results(store, run_id, evaluator)
     elif status == "completed":
@@ -480,41 +485,49 @@ def run_schedule(
     return summary
 
 
-def _results(
-    trials: Sequence[Trial],
-    factory: BackendFactory,
-    settings: RunSettings,
-    confirm: Confirmer,
-    ask: Asker,
-    controller: StopController,
-    observer: Observer,
-) -> Iterator[TrialResult]:
-    """Execute ``trials`` in this process, in ``settings.jobs`` workers or as Ray tasks."""
+class Executor(Protocol):
+    """Executes trials and yields each result as it ends (``WorkerPool``, ``RayExecutor``
+    and :class:`SerialExecutor` are ones); a context manager open for the whole run."""
+
+    def run(self, trials: Sequence[Trial], controller: StopController, observer: Observer) -> Iterator[TrialResult]: ...  # fmt: skip
+
+
+@contextmanager
+def _executor(factory: BackendFactory, settings: RunSettings, confirm: Confirmer, ask: Asker, observer: Observer) -> Iterator[Executor]:  # fmt: skip
+    """The run's executor: this process, ``settings.jobs`` worker processes, or Ray tasks."""
     if settings.executor == "ray":
-        from isoplan.runner.ray_executor import ray_results
+        from isoplan.runner.ray_executor import RayExecutor
 
-        return ray_results(trials, factory, settings, controller, observer)
-    if settings.jobs > 1:
-        return _parallel(trials, factory, settings, controller, observer)
-    return _serial(trials, factory, settings, confirm, ask, controller, observer)
+        with RayExecutor(factory, settings) as ray:
+            where = settings.address or "a local Ray started for the run"
+            observer.note(f"executor: Ray, {ray.slots} tasks at once on {where}")
+            yield ray
+    elif settings.jobs > 1:
+        from isoplan.runner.pool import WorkerPool
+
+        with WorkerPool(factory, settings) as pool:
+            yield pool
+    else:
+        with SerialExecutor(factory, settings, confirm, ask) as serial:
+            yield serial
 
 
-def _step_down(store: Store, run_id: str, segment: Sequence[Trial], stairs: stepping.Staircases, observer: Observer) -> list[Trial]:  # fmt: skip
+def _step_down(store: Store, run_id: str, segment: Sequence[Trial], stairs: Callable[[], stepping.Staircases], observer: Observer) -> list[Trial]:  # fmt: skip
     """Store the segment's trials that clause-9 stepping down leaves out (``skipped`` with the
-    reason); return the others, to run."""
+    reason); return the others, to run. ``stairs`` indexes the schedule's staircases (built
+    the first time a segment has a staircase trial)."""
     if not any(stepping.staircase(t) for t in segment):
         return list(segment)
-    rows = {r.trial_id: r for r in store.trials(run_id)}
 
-    @functools.cache
-    def lookup(trial_id: str) -> tuple[str | None, str, TrialRecord | None]:
-        row = rows[trial_id]
+    def lookup(trial_id: str) -> tuple[Trial, str | None, str, TrialRecord | None]:
+        row = store.trial(run_id, trial_id)
         record = store.record(run_id, trial_id) if row.outcome else None
-        return row.outcome, row.reason or "", record
+        return row.trial(), row.outcome, row.reason or "", record
 
+    decide = stepping.StepDown(stairs(), lookup)
     todo = []
     for trial in segment:
-        reason = stepping.stepped_over(trial, stairs, lookup)
+        reason = decide.reason(trial)
         if reason is None:
             todo.append(trial)
             continue
@@ -547,45 +560,57 @@ def compute_results(
     return metrics
 
 
-def _serial(
-    pending: Sequence[Trial],
-    factory: BackendFactory,
-    settings: RunSettings,
-    confirm: Confirmer,
-    ask: Asker,
-    controller: StopController,
-    observer: Observer,
-) -> Iterator[TrialResult]:
-    def prompt(trial: Trial, attempt: int) -> list[Confirmation]:
-        # nothing runs yet while the operator is asked: the first Ctrl-C abandons the trial
-        with controller.interruptible(immediate=True):
-            return confirm(trial, attempt)
+class SerialExecutor:
+    """Trials executed in this process by one backend, opened at the first trial and kept
+    for every segment of the run; the operator confirms the set-up and answers the
+    backend's requests (``confirm``, ``ask``)."""
 
-    def request(text: str) -> str | None:
-        # a backend waits for a person: its deadline stops, the first Ctrl-C abandons
-        with deadline_paused(), controller.interruptible(immediate=True):
-            return ask(text)
+    def __init__(self, factory: BackendFactory, settings: RunSettings, confirm: Confirmer, ask: Asker) -> None:  # fmt: skip
+        self.factory = factory
+        self.settings = settings
+        self.confirm = confirm
+        self.ask = ask
+        self.controller = StopController()
+        self.line = OperatorLine(self._request)
+        self.backend: Backend | None = None
 
-    line = OperatorLine(request)
-    backend = factory(line)
-    try:
-        _open(backend)
-        for trial in pending:
+    def __enter__(self) -> SerialExecutor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.backend is not None:
+            self.backend.close()
+
+    def run(self, trials: Sequence[Trial], controller: StopController, observer: Observer) -> Iterator[TrialResult]:  # fmt: skip
+        """Execute ``trials`` one after the other; yield each result as it ends."""
+        self.controller = controller
+        if self.backend is None:
+            self.backend = self.factory(self.line)
+            _open(self.backend)
+        for trial in trials:
             if controller.stop_requested:
                 return
             observer.trial_started(trial)
             with controller.interruptible():
-                result, backend = execute_trial(
-                    backend,
+                result, self.backend = execute_trial(
+                    self.backend,
                     trial,
-                    settings,
-                    prompt,
-                    restart=lambda: _open(factory(line)),
-                    line=line,
+                    self.settings,
+                    self._prompt,
+                    restart=lambda: _open(self.factory(self.line)),
+                    line=self.line,
                 )
             yield result
-    finally:
-        backend.close()
+
+    def _prompt(self, trial: Trial, attempt: int) -> list[Confirmation]:
+        # nothing runs yet while the operator is asked: the first Ctrl-C abandons the trial
+        with self.controller.interruptible(immediate=True):
+            return self.confirm(trial, attempt)
+
+    def _request(self, text: str) -> str | None:
+        # a backend waits for a person: its deadline stops, the first Ctrl-C abandons
+        with deadline_paused(), self.controller.interruptible(immediate=True):
+            return self.ask(text)
 
 
 def _open(backend: Backend) -> Backend:
@@ -598,16 +623,3 @@ def _open(backend: Backend) -> Backend:
             f"cannot open backend {getattr(backend, 'name', '?')}: {type(exc).__name__}: {exc}"
         ) from exc
     return backend
-
-
-def _parallel(
-    pending: Sequence[Trial],
-    factory: BackendFactory,
-    settings: RunSettings,
-    controller: StopController,
-    observer: Observer,
-) -> Iterator[TrialResult]:
-    from isoplan.runner.pool import WorkerPool
-
-    with WorkerPool(factory, settings) as pool:
-        yield from pool.run(pending, controller, observer)

@@ -174,6 +174,40 @@ class LiveProgress(PlainProgress):
         self._bar.stop()
 
 
+class ScheduleProgress:
+    """Lines while a run's schedule is being stored (``Store.create_run(progress=...)``):
+    ``storing the schedule: 12,000 of 600,000 trials (2%), eta 0:41``, at most one every
+    ``INTERVAL`` seconds, so a small schedule prints nothing; then ``schedule stored``."""
+
+    INTERVAL = 1.0
+
+    def __init__(self, out: TextIO, total: int) -> None:
+        self.out = out
+        self.total = total
+        self._t0 = self._last = time.monotonic()
+        self.lines = 0
+
+    def __call__(self, stored: int) -> None:
+        t = time.monotonic()
+        if t - self._last < self.INTERVAL or stored >= self.total:
+            return
+        self._last = t
+        eta = _duration((t - self._t0) / max(stored, 1) * (self.total - stored))
+        self._write(f"storing the schedule: {stored:,} of {self.total:,} trials ({100 * stored // max(self.total, 1)}%), eta {eta}")  # fmt: skip
+
+    def done(self) -> None:
+        if self.lines:
+            self._write(f"schedule stored: {self.total:,} trials in {_duration(time.monotonic() - self._t0)}")  # fmt: skip
+
+    def _write(self, line: str) -> None:
+        try:
+            self.out.write(line + "\n")
+            self.out.flush()
+        except (OSError, ValueError):
+            pass  # a closed output (e.g. ``| head``) never stops the run
+        self.lines += 1
+
+
 def make_progress(out: TextIO | None = None, *, live: bool | None = None) -> PlainProgress:
     """A live bar when ``out`` is a terminal (or ``live``), plain lines otherwise."""
     out = out or sys.stdout

@@ -14,13 +14,15 @@ ones is stored), so ``--jobs N`` and ``--resume`` decide exactly as a serial run
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator
 
 from isoplan.runner.outcomes import ELIGIBLE, Outcome
 from isoplan.spec.accounting import STEPPED_OVER
 from isoplan.spec.trial import Trial, TrialRecord
 
 Staircase = tuple[str, str]
+SEGMENT = 5000
+"""Most trials in one segment (what the execution loop holds in memory at a time)."""
 
 
 def staircase(trial: Trial) -> Staircase | None:
@@ -37,67 +39,89 @@ def _width(trial: Trial) -> float:
 
 
 class Staircases:
-    """The schedule's staircases, indexed once (a schedule may hold 10^5 trials)."""
+    """The schedule's staircases, indexed once: the trial ids of each width (ids only, so a
+    schedule of 10^6 trials costs little)."""
 
-    def __init__(self, schedule: Sequence[Trial]) -> None:
-        self.by_stair: dict[Staircase, list[tuple[float, Trial]]] = {}
+    def __init__(self, schedule: Iterable[Trial]) -> None:
+        self.by_stair: dict[Staircase, dict[float, list[str]]] = {}
         for t in schedule:
             stair = staircase(t)
             if stair is not None:
-                self.by_stair.setdefault(stair, []).append((_width(t), t))
+                self.by_stair.setdefault(stair, {}).setdefault(_width(t), []).append(t.trial_id)
 
-    def wider(self, trial: Trial) -> list[Trial]:
-        """The trials of the wider widths of ``trial``'s staircase (empty when none)."""
+    def wider(self, trial: Trial) -> list[tuple[float, list[str]]]:
+        """(width, trial ids) of the wider widths of ``trial``'s staircase, widest first."""
         stair = staircase(trial)
         if stair is None:
             return []
         w = _width(trial)
-        return [t for width, t in self.by_stair.get(stair, ()) if width > w]
+        return sorted(((width, ids) for width, ids in self.by_stair.get(stair, {}).items() if width > w), reverse=True)  # fmt: skip
 
 
-def segments(pending: Sequence[Trial], stairs: Staircases) -> list[list[Trial]]:
+def segments(pending: Iterable[Trial], limit: int = SEGMENT) -> Iterator[list[Trial]]:
     """``pending`` in order, cut so that no trial shares a segment with a wider width of its
-    staircase: within a segment trials may run in parallel."""
-    out: list[list[Trial]] = [[]]
-    current: set[str] = set()
+    staircase (within a segment trials may run in parallel), and after ``limit`` trials (a
+    schedule is never held whole in memory)."""
+    current: list[Trial] = []
+    widest: dict[Staircase, float] = {}  # per staircase, the widest width in ``current``
     for trial in pending:
-        if staircase(trial) is not None and any(t.trial_id in current for t in stairs.wider(trial)):  # fmt: skip
-            out.append([])
-            current = set()
-        out[-1].append(trial)
-        current.add(trial.trial_id)
-    return [s for s in out if s]
+        stair = staircase(trial)
+        width = _width(trial) if stair is not None else 0.0
+        if len(current) >= limit or (stair is not None and widest.get(stair, width) > width):
+            yield current
+            current, widest = [], {}
+        current.append(trial)
+        if stair is not None:
+            widest[stair] = max(widest.get(stair, width), width)
+    if current:
+        yield current
 
 
-Lookup = Callable[[str], tuple[str | None, str, TrialRecord | None]]
-"""trial id -> (stored outcome, reason, record)."""
+Lookup = Callable[[str], tuple[Trial, str | None, str, TrialRecord | None]]
+"""trial id -> (the trial, its stored outcome, reason, record)."""
 
 
-def stepped_over(trial: Trial, stairs: Staircases, lookup: Lookup) -> str | None:
-    """The reason ``trial`` is not run (a wider width of its staircase failed), or None."""
-    from isoplan.spec.metrics.trajectory import reached_goal
+class StepDown:
+    """Which trials clause-9 stepping down leaves out, for one segment: each width's verdict
+    is worked out once from the stored trials (``lookup``)."""
 
-    by_width: dict[float, list[Trial]] = {}
-    for t in stairs.wider(trial):
-        by_width.setdefault(_width(t), []).append(t)
-    eligible = {o.value for o in ELIGIBLE}
-    for width in sorted(by_width, reverse=True):
-        ran = 0
-        failed = 0
-        for t in by_width[width]:
-            outcome, reason, record = lookup(t.trial_id)
+    def __init__(self, stairs: Staircases, lookup: Lookup) -> None:
+        self.stairs = stairs
+        self.lookup = lookup
+        self._verdicts: dict[tuple[Staircase, float], str | None] = {}
+
+    def reason(self, trial: Trial) -> str | None:
+        """Why ``trial`` is not run (a wider width of its staircase failed), or None."""
+        stair = staircase(trial)
+        for width, ids in self.stairs.wider(trial):
+            key = (stair, width)  # type: ignore[assignment]
+            if key not in self._verdicts:
+                self._verdicts[key] = self._verdict(width, ids)
+            if self._verdicts[key] is not None:
+                return self._verdicts[key]
+        return None
+
+    def _verdict(self, width: float, ids: list[str]) -> str | None:
+        """The reason every narrower width is not run, if this width failed or was itself
+        stepped over; else None."""
+        from isoplan.spec.metrics.trajectory import reached_goal
+
+        eligible = {o.value for o in ELIGIBLE}
+        ran = failed = 0
+        for trial_id in ids:
+            trial, outcome, reason, record = self.lookup(trial_id)
             if outcome == Outcome.SKIPPED.value and reason.startswith(STEPPED_OVER):
                 return reason
             if outcome in eligible:
                 ran += 1
-                failed += record is None or not reached_goal(t, record)
-        if failed:
-            return (
-                f"{STEPPED_OVER}: stepping down stopped after width {width * 1000:.0f} mm "
-                f"failed ({failed} of {ran} eligible trials did not pass; "
-                f"tests.narrow_passage.stop_after_failure)"
-            )
-    return None
+                failed += record is None or not reached_goal(trial, record)
+        if not failed:
+            return None
+        return (
+            f"{STEPPED_OVER}: stepping down stopped after width {width * 1000:.0f} mm "
+            f"failed ({failed} of {ran} eligible trials did not pass; "
+            f"tests.narrow_passage.stop_after_failure)"
+        )
 
 
 def is_stepped_over(outcome: str | None, reason: str | None) -> bool:

@@ -18,7 +18,7 @@ import json
 import os
 import secrets
 import socket
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from dataclasses import fields as dataclass_fields
 from datetime import UTC, datetime
@@ -50,6 +50,10 @@ _FILL = (
 _FILL_PENDING = text(_FILL + "outcome IS NULL")
 _FILL_SKIPPED = text(_FILL + "outcome = 'skipped'")
 
+_SELECT_TRIALS = (
+    "SELECT trial_id, position, clause, configuration_key, repetition, seed, outcome, reason,"
+    " attempts, started, ended, wall_s, trial_json FROM trials"
+)
 TRIAL_BATCH = 1000
 """Trials inserted per ``executemany`` when a schedule is stored (bounded memory)."""
 
@@ -232,11 +236,14 @@ class Store:
         findings: Iterable[dict[str, Any]] = (),
         options: dict[str, Any] | None = None,
         run_id: str | None = None,
+        progress: Callable[[int], None] | None = None,
     ) -> str:
         """Insert a run and all its trials (pending) in one transaction; return the run id.
 
         ``trials`` may be any iterable (a streamed schedule): it is inserted in batches of
-        ``TRIAL_BATCH``. A drawn run id that another writer took meanwhile is drawn again.
+        ``TRIAL_BATCH``, ``progress`` called with the count stored after each. An exception
+        meanwhile (Ctrl-C) rolls everything back: no run is recorded. A drawn run id that
+        another writer took meanwhile is drawn again.
         """
         findings = list(findings)
         row = {
@@ -252,7 +259,7 @@ class Store:
             try:
                 with self._tx() as conn:
                     conn.execute(schema.runs.insert(), {"id": rid, **row})
-                    self.add_trials(conn, rid, trials)
+                    self.add_trials(conn, rid, trials, progress=progress)
                     self._insert_findings(conn, rid, None, findings)
                 return rid
             except StoreError as e:
@@ -265,9 +272,10 @@ class Store:
         return bool(self._rows("SELECT 1 AS x FROM runs WHERE id = :rid", rid=rid))
 
     @staticmethod
-    def add_trials(conn: Connection, run_id: str, trials: Iterable[Trial], start: int = 0) -> int:
+    def add_trials(conn: Connection, run_id: str, trials: Iterable[Trial], start: int = 0, progress: Callable[[int], None] | None = None) -> int:  # fmt: skip
         """Insert ``trials`` as pending rows of ``run_id`` at positions ``start``, ``start + 1``,
-        ... in batches of ``TRIAL_BATCH`` (inside the caller's transaction); return the count.
+        ... in batches of ``TRIAL_BATCH`` (inside the caller's transaction), calling
+        ``progress`` with the count inserted after each; return the count.
 
         Raises:
             StoreError: the schedule holds a trial id twice.
@@ -289,6 +297,8 @@ class Store:
                 })  # fmt: skip
                 position += 1
             conn.execute(schema.trials.insert(), rows)
+            if progress is not None:
+                progress(position - start)
         return position - start
 
     def resume_run(self, run_id: str) -> None:
@@ -483,13 +493,45 @@ class Store:
 
     def trials(self, run_id: str) -> list[TrialRow]:
         """The run's trials in schedule order (pending ones have outcome None)."""
+        return list(self.iter_trials(run_id))
+
+    def iter_trials(self, run_id: str, *, clause: str | None = None, to_run: bool = False) -> Iterator[TrialRow]:  # fmt: skip
+        """The run's trials in schedule order, read ``TRIAL_BATCH`` positions at a time
+        (bounded memory and short queries for any schedule size); only ``clause``'s, or with
+        ``to_run`` only those the run still executes (pending or ``skipped``).
+
+        Each batch is its own query, so the caller may write the store between two trials.
+        """
+        sql = _SELECT_TRIALS + " WHERE run_id = :rid AND position >= :low AND position < :high"
+        if clause is not None:
+            sql += " AND clause = :clause"
+        if to_run:
+            sql += " AND (outcome IS NULL OR outcome = 'skipped')"
+        sql += " ORDER BY position"
+        rid = self.resolve(run_id)
+        last = self._rows("SELECT MAX(position) AS p FROM trials WHERE run_id = :rid", rid=rid)[0]["p"]  # fmt: skip
+        for low in range(0, -1 if last is None else last + 1, TRIAL_BATCH):
+            rows = self._rows(sql, rid=rid, low=low, high=low + TRIAL_BATCH, clause=clause)
+            yield from (TrialRow(**r) for r in rows)
+
+    def trial(self, run_id: str, trial_id: str) -> TrialRow:
+        """One trial of the run. Raises StoreError if the run has no such trial."""
         rows = self._rows(
-            "SELECT trial_id, position, clause, configuration_key, repetition, seed, outcome,"
-            " reason, attempts, started, ended, wall_s, trial_json FROM trials"
-            " WHERE run_id = :rid ORDER BY position",
-            rid=self.resolve(run_id),
-        )
-        return [TrialRow(**r) for r in rows]
+            _SELECT_TRIALS + " WHERE run_id = :rid AND trial_id = :tid",
+            rid=self.resolve(run_id), tid=trial_id,
+        )  # fmt: skip
+        if not rows:
+            raise StoreError(f"no trial {trial_id} in run {run_id} of {self.name}")
+        return TrialRow(**rows[0])
+
+    def outcomes(self, run_id: str, *, completed: bool = True) -> dict[str, str | None]:
+        """trial id -> stored outcome (None: pending) of the run's trials, without the trials
+        themselves; ``completed=False`` leaves the completed ones out."""
+        sql = "SELECT trial_id, outcome FROM trials WHERE run_id = :rid"
+        if not completed:
+            sql += " AND (outcome IS NULL OR outcome <> 'completed')"
+        rows = self._rows(sql, rid=self.resolve(run_id))
+        return {r["trial_id"]: r["outcome"] for r in rows}
 
     def schedule(self, run_id: str) -> list[Trial]:
         """The run's trials as ``Trial`` objects, in schedule order."""

@@ -8,7 +8,7 @@ plan and backend. The last line printed is always ``run: <RUN_ID>``.
 
 from __future__ import annotations
 
-import json
+import functools
 import math
 import os
 import shlex
@@ -16,6 +16,7 @@ import signal
 import socket
 import sys
 import threading
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,7 +30,7 @@ from isoplan.runner.commands.results import render
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
 from isoplan.runner.outcomes import Outcome, TrialResult
 from isoplan.runner.plan_diff import plan_changes
-from isoplan.runner.progress import make_progress
+from isoplan.runner.progress import ScheduleProgress, make_progress
 from isoplan.runner.prompts import Asker, Confirmer, TerminalConfirmer, auto_asker, auto_confirmer
 from isoplan.runner.selection import Selection, recorded
 from isoplan.runner.store import DEFAULT_STORE, RunRow, Store
@@ -43,7 +44,8 @@ EXIT_INTERRUPTED = 130
 
 @dataclass(frozen=True)
 class Prepared:
-    """A plan loaded, compiled and validated, ready to run."""
+    """A plan loaded, compiled and validated, ready to run; ``schedule`` is a
+    ``TrialStream``: its trials are generated as the run's start-up stores them."""
 
     plan: Any
     schedule: Any
@@ -68,24 +70,21 @@ def prepare(plan_path: str, accept_deviations: bool) -> Prepared:
     Raises:
         PlanError: unreadable plan, or clause-4 errors without ``accept_deviations``.
     """
-    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.compiler import stream_plan
     from isoplan.spec.plan import load_plan
     from isoplan.spec.validator import validate_plan
 
     plan = load_plan(plan_path)
-    schedule = compile_plan(plan)
+    schedule = stream_plan(plan)
     findings = list(validate_plan(plan))
     errors = [f for f in findings if getattr(f, "level", "error") == "error"]
     if errors and not accept_deviations:
         issues = [Issue(f"{_finding(f, False)['message']}", field=f"clause {f.clause} {f.rule}") for f in errors]  # fmt: skip
         issues.append(Issue("the run is refused; pass --accept-deviations to run anyway and record them"))  # fmt: skip
         raise PlanError(issues)
-    plan_json = schedule.plan_json
-    if not isinstance(plan_json, str):
-        plan_json = json.dumps(plan_json, sort_keys=True)
     text = Path(plan_path).read_text(encoding="utf-8")
     recorded = [_finding(f, getattr(f, "level", "") == "error") for f in findings]
-    return Prepared(plan, schedule, text, plan_json, recorded)
+    return Prepared(plan, schedule, text, schedule.plan_json, recorded)
 
 
 def _settings(connect: str | None, log: str | None, profile: str | None, options: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
@@ -260,17 +259,19 @@ def command(
         raise UsageError("--clause and -k select the trials of a new run; with --resume use --failed")  # fmt: skip
     prepared = prepare(plan_path, accept_deviations)
     cls = load_backend(backend)
-    trials = tuple(prepared.schedule.trials)
+    stream = prepared.schedule
+    trials: Callable[[], Iterable[Any]] = functools.partial(iter, stream)  # the trials to store
+    count, samples = stream.count, stream.first_trials()
     if jobs is None:
         jobs = 0 if executor == "ray" else 1  # ray: as many tasks as the cluster has CPUs
     plan = prepared.plan
     chosen: dict[str, Any] = {}
     if selection and resume is None:
-        trials, chosen = _select_new(store_path, prepared, selection, from_run, trials)
-        if not trials:
+        trials, count, samples, chosen = _select_new(store_path, prepared, selection, from_run)
+        if not count:
             click.echo(f"nothing to rerun: {chosen['why']}")
             return 0
-    _check_backend(cls, trials, jobs, yes, executor, address)
+    _check_backend(cls, samples, jobs, yes, executor, address)
     cls(BackendOptions(plan=plan, settings=settings_map))  # checks settings (Backend.__init__)
     flags = {"yes": yes, "jobs": jobs if jobs != 1 and executor == "local" else None, "fail-fast": fail_fast,
              "accept-deviations": accept_deviations, "retries": retries,
@@ -286,57 +287,110 @@ def command(
             run = store.run(run.id)
             if not settings_map:  # the backend settings of the first session (e.g. --connect)
                 settings_map = dict(run.options.get("settings", {}))
+            interrupted = False
         else:
-            rid = store.create_run(
-                trials=trials,
-                plan_path=plan_path,
-                plan_text=prepared.plan_text,
-                plan_json=prepared.plan_json,
-                plan_hash=prepared.schedule.plan_hash,
-                name=getattr(plan, "name", None),
-                robot=_get(plan, "robot", "model"),
-                firmware=_get(plan, "robot", "firmware"),
-                site=_get(plan, "facility", "site"),
-                backend=backend,
-                backend_version=str(cls.version),
-                findings=prepared.findings,
-                options={
-                    "jobs": jobs,
-                    "executor": executor,
-                    "address": address,
-                    "settings": settings_map,
-                    "yes": yes,
-                    "fail_fast": fail_fast,
-                    "defaults_used": list(prepared.schedule.defaults_used),
-                    **({"selection": chosen["selection"]} if chosen else {}),
-                    "world": cls.world,
-                },
-            )
+            options = {
+                "jobs": jobs,
+                "executor": executor,
+                "address": address,
+                "settings": settings_map,
+                "yes": yes,
+                "fail_fast": fail_fast,
+                "defaults_used": list(stream.defaults_used),
+                **({"selection": chosen["selection"]} if chosen else {}),
+                "world": cls.world,
+            }
+            rid, interrupted = _create_run(store, trials(), count, plan_path, prepared, backend, str(cls.version), options)  # fmt: skip
             run, previous = store.run(rid), None
-        return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
-                        fail_fast, retries, deadline_grace, settings_map, no_bag, flags, previous, full, allow_missing, executor, address)  # fmt: skip
+        hint = _resume_hint(plan_path, run.id, store_path, backend, settings_map, flags)
+        try:
+            if interrupted:
+                raise KeyboardInterrupt
+            return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
+                            fail_fast, retries, deadline_grace, settings_map, no_bag, hint, previous, full, allow_missing, executor, address)  # fmt: skip
+        except KeyboardInterrupt:  # Ctrl-C before the execution loop took over the signal
+            if store.run(run.id).status != "running":
+                raise
+            store.finish_run(run.id, "interrupted")
+            click.echo(f"run interrupted before its first trial: nothing of this session ran\nresume with: {hint}\nrun: {run.id}")  # fmt: skip
+            return EXIT_INTERRUPTED
 
 
-def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None, trials: tuple[Any, ...]) -> tuple[tuple[Any, ...], dict[str, Any]]:  # fmt: skip
-    """The trials of a new run that ``selection`` keeps, and what to record about it."""
+def _create_run(store: Store, trials: Iterable[Any], count: int, plan_path: str, prepared: Prepared, backend: str, version: str, options: dict[str, Any]) -> tuple[str, bool]:  # fmt: skip
+    """Record a new run and store its schedule (streamed, in batches, progress shown).
+
+    Ctrl-C while the schedule is stored takes effect at the next batch: the transaction is
+    rolled back and no run is recorded (``KeyboardInterrupt`` goes on). One that comes while
+    the store commits (too late to roll back) is returned as True with the run id: the run
+    is recorded, nothing of it ran.
+    """
+    progress = ScheduleProgress(sys.stdout, count)
+    requested: list[int] = []
+
+    def stored(n: int) -> None:
+        if requested:
+            raise KeyboardInterrupt
+        progress(n)
+
+    plan = prepared.plan
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGINT, lambda signum, frame: requested.append(signum)) if main else None  # fmt: skip
+    try:
+        rid = store.create_run(
+            trials=trials,
+            plan_path=plan_path,
+            plan_text=prepared.plan_text,
+            plan_json=prepared.plan_json,
+            plan_hash=prepared.schedule.plan_hash,
+            name=getattr(plan, "name", None),
+            robot=_get(plan, "robot", "model"),
+            firmware=_get(plan, "robot", "firmware"),
+            site=_get(plan, "facility", "site"),
+            backend=backend,
+            backend_version=version,
+            findings=prepared.findings,
+            options=options,
+            progress=stored,
+        )
+    except KeyboardInterrupt:
+        click.echo("interrupted while storing the schedule: rolled back, no run was recorded", err=True)  # fmt: skip
+        raise
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, before)
+    progress.done()
+    return rid, bool(requested)
+
+
+def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None) -> tuple[Callable[[], Iterator[Any]], int, list[Any], dict[str, Any]]:  # fmt: skip
+    """The trials of a new run that ``selection`` keeps (a generator factory: the schedule
+    is streamed), their count, the first kept trial of each clause, and what to record."""
     outcomes: dict[str, str | None] = {}
     source = None
     if selection.failed:
         with Store(store_path, readonly=True) as store:
             source = _failed_source(store, prepared, from_run)
-            outcomes = {r.trial_id: r.outcome for r in store.trials(source.id)}
-        trials = tuple(t for t in trials if t.trial_id in outcomes)
-    kept = tuple(t for t in trials if selection.keeps(t, outcomes.get(t.trial_id)))
-    record = {**selection.to_json(), "trials": len(kept), "of": len(prepared.schedule.trials)}
+            outcomes = store.outcomes(source.id, completed=False)
+
+    def kept() -> Iterator[Any]:
+        for t in prepared.schedule:
+            if (not selection.failed or t.trial_id in outcomes) and selection.keeps(t, outcomes.get(t.trial_id)):  # fmt: skip
+                yield t
+
+    count, samples = 0, {}
+    for t in kept():  # counted before the run is recorded: a selection of nothing records none
+        count += 1
+        samples.setdefault(t.clause, t)
+    record = {**selection.to_json(), "trials": count, "of": prepared.schedule.count}
     if source is not None:
         record["failed_of"] = source.id
-    if kept:
+    if count:
         why = ""
     elif source is not None:
         why = f"every selected trial of run {source.id} completed"
     else:
-        raise UsageError(f"{selection.describe()} matches none of the {len(trials)} trials of the plan")  # fmt: skip
-    return kept, {"selection": record, "why": why}
+        raise UsageError(f"{selection.describe()} matches none of the {prepared.schedule.count} trials of the plan")  # fmt: skip
+    return kept, count, list(samples.values()), {"selection": record, "why": why}
 
 
 def _failed_source(store: Store, prepared: Prepared, from_run: str | None) -> RunRow:
@@ -355,9 +409,8 @@ def _failed_source(store: Store, prepared: Prepared, from_run: str | None) -> Ru
 
 def _select_rerun(store: Store, run: RunRow, selection: Selection) -> None:
     """``--failed --resume RUN``: RUN's selected trials that did not complete run again."""
-    rows = store.trials(run.id)
-    again = [r for r in rows if r.outcome not in (None, "completed", "skipped") and selection.keeps(r, r.outcome)]  # fmt: skip
-    store.mark_rerun(run.id, [r.trial_id for r in again], selection.to_json())
+    again = [r.trial_id for r in store.iter_trials(run.id) if r.outcome not in (None, "completed", "skipped") and selection.keeps(r, r.outcome)]  # fmt: skip
+    store.mark_rerun(run.id, again, selection.to_json())
 
 
 def _after_failed_resume(previous: str) -> str:
@@ -373,7 +426,7 @@ def _get(obj: Any, *names: str) -> Any:
     return str(obj)
 
 
-def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool, flags: dict[str, Any], previous: str | None, full: bool = False, allow_missing: bool = False, executor: str = "local", address: str | None = None) -> int:  # fmt: skip
+def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool, hint: str, previous: str | None, full: bool = False, allow_missing: bool = False, executor: str = "local", address: str | None = None) -> int:  # fmt: skip
     out = sys.stdout
     from isoplan.spec.validator import validate_conditions
 
@@ -387,7 +440,6 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
         BackendOptions(plan=plan, settings=settings_map, run_dir=str(run_dir)),
     )
     progress = _StartWatch(make_progress(out))
-    hint = _resume_hint(plan_path, run.id, store_path, backend, settings_map, flags)
     confirm: Confirmer
     ask: Asker
     if not cls.operator or yes:
@@ -398,7 +450,7 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
         confirm, ask = terminal, terminal.ask
     bag = None if no_bag else RunBag(segment_path(store_path, run.id), run.started)
     if bag is not None and run.resumes:
-        missing = [r for r in store.trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
+        missing = [r for r in store.iter_trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
         if missing:
             bag.backfill(
                 TrialResult(
