@@ -5,9 +5,19 @@ The namespace has three parts, mapped from the top-level folders of the reposito
 (orchestration, store, CLI) and ``isoplan.backends`` (the only code that touches a world).
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from typing import Any
 
-try:
-    __version__ = version("isoplan")
-except PackageNotFoundError:  # running from a source tree that was not installed
-    __version__ = "0+unknown"
+
+def __getattr__(name: str) -> Any:
+    """``__version__``, read from the installed metadata on first use (looking it up costs
+    ``isoplan validate`` a scan of the installed distributions)."""
+    if name != "__version__":
+        raise AttributeError(f"module 'isoplan' has no attribute {name!r}")
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        value = version("isoplan")
+    except PackageNotFoundError:  # running from a source tree that was not installed
+        value = "0+unknown"
+    globals()["__version__"] = value
+    return value

@@ -14,8 +14,6 @@ import sys
 import click
 from isoplan.spec.errors import IsoplanError
 
-from isoplan import __version__
-
 COMMANDS: dict[str, str] = {
     "validate": "Check a plan: schema, units and the clause-4 test conditions.",
     "compile": "Expand a plan into its trial schedule.",
@@ -65,8 +63,17 @@ def _unavailable(name: str) -> click.Command:
     return missing
 
 
+def _version(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    """``--version``: the version is looked up only when asked for (``isoplan.__version__``)."""
+    if value and not ctx.resilient_parsing:
+        import isoplan
+
+        click.echo(f"isoplan, version {isoplan.__version__}")
+        ctx.exit()
+
+
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="isoplan")
+@click.option("--version", is_flag=True, expose_value=False, is_eager=True, callback=_version, help="Show the version and exit.")  # fmt: skip
 def cli() -> None:
     """isoplan: test plans and a runner for the navigation tests of ISO 18646-2:2024."""
 

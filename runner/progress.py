@@ -181,9 +181,10 @@ class ScheduleProgress:
 
     INTERVAL = 1.0
 
-    def __init__(self, out: TextIO, total: int) -> None:
+    def __init__(self, out: TextIO, total: int, done: int = 0) -> None:
         self.out = out
         self.total = total
+        self.done_before = done
         self._t0 = self._last = time.monotonic()
         self.lines = 0
 
@@ -192,7 +193,8 @@ class ScheduleProgress:
         if t - self._last < self.INTERVAL or stored >= self.total:
             return
         self._last = t
-        eta = _duration((t - self._t0) / max(stored, 1) * (self.total - stored))
+        rate = (t - self._t0) / max(stored - self.done_before, 1)
+        eta = _duration(rate * (self.total - stored))
         self._write(f"storing the schedule: {stored:,} of {self.total:,} trials ({100 * stored // max(self.total, 1)}%), eta {eta}")  # fmt: skip
 
     def done(self) -> None:

@@ -147,6 +147,11 @@ class Selection:
     def to_json(self) -> dict[str, Any]:
         return {"clauses": list(self.clauses), "expression": self.expression, "failed": self.failed}
 
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Selection:
+        """The selection ``to_json`` recorded (``options.selection`` of a run)."""
+        return cls(tuple(data.get("clauses") or ()), data.get("expression"), bool(data.get("failed")))  # fmt: skip
+
     def describe(self) -> str:
         """``clause pose, -k 'load=rated', failed trials`` (what the run summary prints)."""
         parts = []
@@ -164,9 +169,7 @@ def recorded(options: Mapping[str, Any]) -> str | None:
     sel = options.get("selection")
     if not sel:
         return None
-    text = Selection(
-        tuple(sel.get("clauses") or ()), sel.get("expression"), bool(sel.get("failed"))
-    ).describe()
+    text = Selection.from_json(sel).describe()
     of = sel.get("failed_of")
     return f"{text} of run {of}" if of else text
 

@@ -38,8 +38,8 @@ from sqlalchemy import Connection, exc, select, text
 from isoplan import __version__
 
 __all__ = [
-    "DEFAULT_STORE", "SCHEMA_VERSION", "RunRow", "Store", "TrialRow", "decode_record",
-    "encode_record", "new_run_id", "now",
+    "DEFAULT_STORE", "NOT_STARTED", "SCHEMA_VERSION", "RunRow", "ScheduleInterrupted", "Store",
+    "TrialRow", "decode_record", "encode_record", "new_run_id", "now",
 ]  # fmt: skip
 
 _FILL = (
@@ -55,7 +55,11 @@ _SELECT_TRIALS = (
     " attempts, started, ended, wall_s, trial_json FROM trials"
 )
 TRIAL_BATCH = 1000
-"""Trials inserted per ``executemany`` when a schedule is stored (bounded memory)."""
+"""Trials inserted per transaction when a schedule is stored (bounded memory), and read
+per query when one is read back."""
+NOT_STARTED = "not_started"
+"""Status of a run nothing ran in yet: its schedule is being stored, or its backend never
+opened; ``isoplan runs`` hides it."""
 
 
 def now() -> str:
@@ -72,6 +76,15 @@ def new_run_id() -> str:
     t = datetime.now(UTC)
     suffix = (t.microsecond // 1000) * 16 + secrets.randbelow(16)
     return f"{t.strftime('%Y%m%dT%H%M%S')}-{suffix:04x}"
+
+
+class ScheduleInterrupted(KeyboardInterrupt):
+    """Ctrl-C while ``create_run`` stored the schedule: run ``run_id`` stays ``not_started``
+    with the batches stored so far (``store_schedule`` can add the rest)."""
+
+    def __init__(self, run_id: str) -> None:
+        super().__init__(run_id)
+        self.run_id = run_id
 
 
 @dataclass(frozen=True)
@@ -238,12 +251,14 @@ class Store:
         run_id: str | None = None,
         progress: Callable[[int], None] | None = None,
     ) -> str:
-        """Insert a run and all its trials (pending) in one transaction; return the run id.
+        """Insert a run and all its trials (pending); return the run id.
 
-        ``trials`` may be any iterable (a streamed schedule): it is inserted in batches of
-        ``TRIAL_BATCH``, ``progress`` called with the count stored after each. An exception
-        meanwhile (Ctrl-C) rolls everything back: no run is recorded. A drawn run id that
-        another writer took meanwhile is drawn again.
+        The run is recorded as ``not_started`` and its schedule (``trials``, any iterable:
+        a streamed schedule) stored by ``store_schedule``, a transaction per batch; only
+        then is it ``running``. A Ctrl-C meanwhile (``KeyboardInterrupt``) leaves a
+        ``not_started`` run holding the first batches (``--resume`` stores the rest); any
+        other error removes the run. A drawn run id that another writer took meanwhile is
+        drawn again.
         """
         findings = list(findings)
         row = {
@@ -251,7 +266,7 @@ class Store:
             "plan_hash": plan_hash, "name": name, "robot": robot, "firmware": firmware,
             "site": site, "backend": backend, "backend_version": backend_version,
             "isoplan_version": __version__, "host": socket.gethostname(), "pid": os.getpid(),
-            "started": now(), "status": "running",
+            "started": now(), "status": NOT_STARTED,
             "options": json.dumps(options or {}, sort_keys=True),
         }  # fmt: skip
         for _ in range(100):
@@ -259,23 +274,38 @@ class Store:
             try:
                 with self._tx() as conn:
                     conn.execute(schema.runs.insert(), {"id": rid, **row})
-                    self.add_trials(conn, rid, trials, progress=progress)
                     self._insert_findings(conn, rid, None, findings)
-                return rid
+                break
             except StoreError as e:
                 taken = isinstance(e.__cause__, exc.IntegrityError) and self._exists(rid)
                 if run_id is not None or not taken:
                     raise
-        raise StoreError(f"cannot draw a free run id in {self.name}")
+        else:
+            raise StoreError(f"cannot draw a free run id in {self.name}")
+        try:
+            self.store_schedule(rid, trials, progress=progress)
+        except KeyboardInterrupt as e:
+            raise ScheduleInterrupted(rid) from e
+        except Exception:
+            self._delete_run(rid)
+            raise
+        self.finish_run(rid, "running", ended=False)
+        return rid
 
     def _exists(self, rid: str) -> bool:
         return bool(self._rows("SELECT 1 AS x FROM runs WHERE id = :rid", rid=rid))
 
-    @staticmethod
-    def add_trials(conn: Connection, run_id: str, trials: Iterable[Trial], start: int = 0, progress: Callable[[int], None] | None = None) -> int:  # fmt: skip
+    def _delete_run(self, rid: str) -> None:
+        with self._tx() as conn:
+            for table in reversed(schema.RUN_TABLES):
+                key = table.c.id if table is schema.runs else table.c.run_id
+                conn.execute(table.delete().where(key == rid))
+
+    def store_schedule(self, run_id: str, trials: Iterable[Trial], *, start: int = 0, progress: Callable[[int], None] | None = None) -> int:  # fmt: skip
         """Insert ``trials`` as pending rows of ``run_id`` at positions ``start``, ``start + 1``,
-        ... in batches of ``TRIAL_BATCH`` (inside the caller's transaction), calling
-        ``progress`` with the count inserted after each; return the count.
+        ... in batches of ``TRIAL_BATCH``, each committed on its own (memory, transaction
+        and a Ctrl-C's wait all bounded by a batch), calling ``progress`` with the count
+        stored after each; return the count.
 
         Raises:
             StoreError: the schedule holds a trial id twice.
@@ -296,7 +326,8 @@ class Store:
                     "trial_json": json.dumps(t.to_json(), sort_keys=True),
                 })  # fmt: skip
                 position += 1
-            conn.execute(schema.trials.insert(), rows)
+            with self._tx() as conn:
+                conn.execute(schema.trials.insert(), rows)
             if progress is not None:
                 progress(position - start)
         return position - start
@@ -398,13 +429,14 @@ class Store:
             conn.execute(schema.metrics.delete().where(schema.metrics.c.run_id == run_id))
             _insert(conn, schema.metrics, rows)
 
-    def finish_run(self, run_id: str, status: str) -> None:
-        """Set the run's final status (completed, interrupted, stopped, error) and end time."""
+    def finish_run(self, run_id: str, status: str, *, ended: bool = True) -> None:
+        """Set the run's final status (completed, interrupted, stopped, error) and end time
+        (none with ``ended=False``)."""
         with self._tx() as conn:
             conn.execute(
                 schema.runs.update()
                 .where(schema.runs.c.id == run_id)
-                .values(status=status, ended=now())
+                .values(status=status, ended=now() if ended else None)
             )
 
     def mark_rerun(self, run_id: str, trial_ids: Sequence[str], selection: dict[str, Any]) -> None:

@@ -26,7 +26,7 @@ from sqlalchemy import (
     text,
 )
 
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 
 TEXT = Text().with_variant(Text(collation="C"), "postgresql")
 """Text compared and sorted by code point on both databases (SQLite's ``BINARY``; on
@@ -85,6 +85,9 @@ trials = Table(
     PrimaryKeyConstraint("run_id", "trial_id"),
 )
 Index("trials_by_position", trials.c.run_id, trials.c.position)
+trials_by_outcome = Index("trials_by_outcome", trials.c.run_id, trials.c.outcome)
+"""Counting a run's trials per outcome reads this index, not the trial rows (each holds
+its trial's JSON: a schedule of 10^6 trials is a gigabyte)."""
 attempts = Table(
     "attempts",
     metadata,
@@ -242,5 +245,10 @@ def _migrate_3(conn: Connection) -> None:
     conn.execute(text("DROP TABLE findings_v3"))
 
 
-MIGRATIONS: dict[int, Callable[[Connection], None]] = {1: _migrate_1, 2: _migrate_2, 3: _migrate_3}
+def _migrate_4(conn: Connection) -> None:
+    """v4 -> v5: the ``trials_by_outcome`` index (counts per outcome without reading rows)."""
+    trials_by_outcome.create(conn, checkfirst=True)
+
+
+MIGRATIONS: dict[int, Callable[[Connection], None]] = {1: _migrate_1, 2: _migrate_2, 3: _migrate_3, 4: _migrate_4}  # fmt: skip
 """Forward migrations: ``MIGRATIONS[v]`` turns schema v into v + 1 (all in one transaction)."""

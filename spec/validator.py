@@ -19,7 +19,7 @@ from typing import Literal
 from isoplan.spec.clauses.base import LengthUnitOverride
 from isoplan.spec.compiler import resolved_loads, resolved_speed, resolved_trials
 from isoplan.spec.geometry import computed_length_unit
-from isoplan.spec.metrics.common import FEW_TRIALS
+from isoplan.spec.metrics.names import FEW_TRIALS
 from isoplan.spec.plan import Plan
 
 Level = Literal["error", "warning", "deviation"]

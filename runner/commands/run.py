@@ -9,6 +9,7 @@ plan and backend. The last line printed is always ``run: <RUN_ID>``.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 import os
 import shlex
@@ -17,6 +18,7 @@ import socket
 import sys
 import threading
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,11 +35,9 @@ from isoplan.runner.plan_diff import plan_changes
 from isoplan.runner.progress import ScheduleProgress, make_progress
 from isoplan.runner.prompts import Asker, Confirmer, TerminalConfirmer, auto_asker, auto_confirmer
 from isoplan.runner.selection import Selection, recorded
-from isoplan.runner.store import DEFAULT_STORE, RunRow, Store
+from isoplan.runner.store import DEFAULT_STORE, NOT_STARTED, RunRow, ScheduleInterrupted, Store
 from isoplan.spec.errors import IsoplanError, Issue, PlanError, UsageError
 
-NOT_STARTED = "not_started"
-"""Status of a run whose backend never opened: no trial ran; ``isoplan runs`` hides it."""
 EXIT_STOPPED = 1
 EXIT_INTERRUPTED = 130
 
@@ -277,9 +277,15 @@ def command(
              "accept-deviations": accept_deviations, "retries": retries,
              "deadline-grace": deadline_grace if deadline_grace != 10.0 else None, "no-bag": no_bag,
              "executor": executor if executor != "local" else None, "address": address}  # fmt: skip
+
+    def hint_of(run_id: str) -> str:
+        return _resume_hint(plan_path, run_id, store_path, backend, settings_map, flags)
+
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
+            if run.status == NOT_STARTED:  # a Ctrl-C may have cut its schedule short
+                _complete_schedule(store, run, prepared, store_path, hint_of(run.id))
             if selection:
                 _select_rerun(store, run, selection)
             previous: str | None = run.status
@@ -300,9 +306,9 @@ def command(
                 **({"selection": chosen["selection"]} if chosen else {}),
                 "world": cls.world,
             }
-            rid, interrupted = _create_run(store, trials(), count, plan_path, prepared, backend, str(cls.version), options)  # fmt: skip
+            rid, interrupted = _create_run(store, trials(), count, plan_path, prepared, backend, str(cls.version), options, hint_of)  # fmt: skip
             run, previous = store.run(rid), None
-        hint = _resume_hint(plan_path, run.id, store_path, backend, settings_map, flags)
+        hint = hint_of(run.id)
         try:
             if interrupted:
                 raise KeyboardInterrupt
@@ -316,50 +322,87 @@ def command(
             return EXIT_INTERRUPTED
 
 
-def _create_run(store: Store, trials: Iterable[Any], count: int, plan_path: str, prepared: Prepared, backend: str, version: str, options: dict[str, Any]) -> tuple[str, bool]:  # fmt: skip
-    """Record a new run and store its schedule (streamed, in batches, progress shown).
+def _create_run(store: Store, trials: Iterable[Any], count: int, plan_path: str, prepared: Prepared, backend: str, version: str, options: dict[str, Any], hint_of: Callable[[str], str]) -> tuple[str, bool]:  # fmt: skip
+    """Record a new run and store its schedule (streamed in batches, progress shown); return
+    the run id and whether a Ctrl-C came too late to stop the storing (the run is stored
+    whole: it is then marked interrupted, nothing of it ran).
 
-    Ctrl-C while the schedule is stored takes effect at the next batch: the transaction is
-    rolled back and no run is recorded (``KeyboardInterrupt`` goes on). One that comes while
-    the store commits (too late to roll back) is returned as True with the run id: the run
-    is recorded, nothing of it ran.
+    Raises:
+        ScheduleInterrupted: Ctrl-C while the schedule was stored (at the next batch): the
+            run is left ``not_started`` with part of its schedule; ``--resume`` stores the rest.
     """
-    progress = ScheduleProgress(sys.stdout, count)
+    plan = prepared.plan
+    with _storing(count, 0) as (stored, requested):
+        try:
+            rid = store.create_run(
+                trials=trials,
+                plan_path=plan_path,
+                plan_text=prepared.plan_text,
+                plan_json=prepared.plan_json,
+                plan_hash=prepared.schedule.plan_hash,
+                name=getattr(plan, "name", None),
+                robot=_get(plan, "robot", "model"),
+                firmware=_get(plan, "robot", "firmware"),
+                site=_get(plan, "facility", "site"),
+                backend=backend,
+                backend_version=version,
+                findings=prepared.findings,
+                options=options,
+                progress=stored,
+            )
+        except ScheduleInterrupted as exc:
+            _interrupted_storing(store, exc.run_id, count, hint_of(exc.run_id))
+            raise
+    return rid, bool(requested)
+
+
+def _complete_schedule(store: Store, run: RunRow, prepared: Prepared, store_path: str, hint: str) -> None:  # fmt: skip
+    """Store the rest of a ``not_started`` run's schedule that a Ctrl-C cut short (the same
+    trials: the plan hash is the same, the selection is the recorded one)."""
+    chosen = run.options.get("selection")
+    if chosen:
+        trials, count, _, _ = _select_new(store_path, prepared, Selection.from_json(chosen), chosen.get("failed_of"))  # fmt: skip
+    else:
+        trials, count = functools.partial(iter, prepared.schedule), prepared.schedule.count
+    done = sum(store.counts(run.id).values())
+    if done >= count:
+        return
+    click.echo(f"run {run.id}: {done:,} of its {count:,} trials were stored; storing the rest")
+    with _storing(count, done) as (stored, _):
+        try:
+            store.store_schedule(run.id, itertools.islice(trials(), done, None), start=done, progress=stored)  # fmt: skip
+        except KeyboardInterrupt:
+            _interrupted_storing(store, run.id, count, hint)
+            raise
+
+
+@contextmanager
+def _storing(total: int, done: int) -> Iterator[tuple[Callable[[int], None], list[int]]]:
+    """While a schedule is stored: progress lines, and Ctrl-C takes effect at the next batch
+    (a ``KeyboardInterrupt`` from the progress callback), never inside a commit; the list
+    yielded holds a Ctrl-C that came after the last batch."""
+    progress = ScheduleProgress(sys.stdout, total, done)
     requested: list[int] = []
 
     def stored(n: int) -> None:
         if requested:
             raise KeyboardInterrupt
-        progress(n)
+        progress(done + n)
 
-    plan = prepared.plan
     main = threading.current_thread() is threading.main_thread()
     before = signal.signal(signal.SIGINT, lambda signum, frame: requested.append(signum)) if main else None  # fmt: skip
     try:
-        rid = store.create_run(
-            trials=trials,
-            plan_path=plan_path,
-            plan_text=prepared.plan_text,
-            plan_json=prepared.plan_json,
-            plan_hash=prepared.schedule.plan_hash,
-            name=getattr(plan, "name", None),
-            robot=_get(plan, "robot", "model"),
-            firmware=_get(plan, "robot", "firmware"),
-            site=_get(plan, "facility", "site"),
-            backend=backend,
-            backend_version=version,
-            findings=prepared.findings,
-            options=options,
-            progress=stored,
-        )
-    except KeyboardInterrupt:
-        click.echo("interrupted while storing the schedule: rolled back, no run was recorded", err=True)  # fmt: skip
-        raise
+        yield stored, requested
     finally:
         if main:
             signal.signal(signal.SIGINT, before)
     progress.done()
-    return rid, bool(requested)
+
+
+def _interrupted_storing(store: Store, run_id: str, total: int, hint: str) -> None:
+    done = sum(store.counts(run_id).values())
+    click.echo(f"interrupted while storing the schedule: run {run_id} not started, {done:,} of {total:,} trials stored "  # fmt: skip
+               f"(listed by 'isoplan runs --all' only)\nresume with: {hint}\nrun: {run_id}")  # fmt: skip
 
 
 def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None) -> tuple[Callable[[], Iterator[Any]], int, list[Any], dict[str, Any]]:  # fmt: skip

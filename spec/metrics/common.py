@@ -30,6 +30,7 @@ import numpy as np
 from isoplan.spec.errors import MetricError
 from isoplan.spec.metrics.coverage import approximate_note, measured_coverage
 from isoplan.spec.metrics.intervals import extreme_interval
+from isoplan.spec.metrics.names import FEW_TRIALS
 
 CONFIDENCE = 0.95
 """Level of every interval isoplan reports."""
@@ -44,8 +45,6 @@ BOOTSTRAP_BATCH = 4_000_000
 """Numbers resampled at once; larger problems are processed in batches of resamples."""
 ANGLE_CEILING = 180.0
 """deg: the largest absolute angle (angles are recast into (-180, 180])."""
-FEW_TRIALS = 10
-"""Fewer trials than this carry a warning into the report (clause 5 [default] lower bound)."""
 
 Better = Literal["lower", "higher"] | None
 Interval = tuple[float | None, float | None]

@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import difflib
 
+FEW_TRIALS = 10
+"""Fewer trials than this carry a warning into the report (clause 5 [default] lower bound);
+here, apart from the metrics, so that the validator checks it without importing numpy."""
+
 _STATS = ("mean", "min", "max", "std")
 
 METRICS: dict[str, dict[str, str]] = {
