@@ -225,8 +225,9 @@ def _located(message: str, name: str) -> bool:
     )
 
 
-def check(plan: Path) -> tuple[str, str] | None:
-    """(step, detail) of a failure of ``plan`` through validate and compile, else None."""
+def check(plan: Path) -> tuple[str, str] | bool:
+    """(step, detail) of a failure of ``plan`` through validate and compile, else whether
+    validate rejected it (exit 2, with a located message)."""
     from isoplan.runner.cli import main
     from isoplan.spec.compiler import stream_document
     from isoplan.spec.errors import IsoplanError
@@ -251,7 +252,7 @@ def check(plan: Path) -> tuple[str, str] | None:
             return "compile", f"{type(exc).__name__} without a located message:\n{exc}"
     except BaseException:  # noqa: BLE001
         return "compile", traceback.format_exc()
-    return None
+    return code == 2
 
 
 def run(count: int, seed: int, out: Any = None) -> tuple[int, list[Failure]]:
@@ -269,7 +270,9 @@ def run(count: int, seed: int, out: Any = None) -> tuple[int, list[Failure]]:
             target = plans / source.relative_to(ROOT / "plans").parent / f"fuzz-{index}.yaml"
             target.write_bytes(text)
             found = check(target)
-            if found is not None:
+            if isinstance(found, bool):
+                rejected += found
+            else:
                 failures.append(Failure(index, source.name, what, *found))
                 if out is not None:
                     print(f"FAIL #{index} {source.name} [{what}] in {found[0]}:\n{found[1]}", file=out)  # fmt: skip
@@ -281,9 +284,11 @@ def main(argv: list[str]) -> int:
     count = int(argv[0]) if argv else 10_000
     seed = int(argv[1]) if len(argv) > 1 else 18646
     t0 = time.perf_counter()
-    _, failures = run(count, seed, sys.stdout)
+    rejected, failures = run(count, seed, sys.stdout)
     elapsed = time.perf_counter() - t0
-    print(f"fuzz: {count} mutated plans (seed {seed}) through validate and compile in {elapsed:.1f} s: {len(failures)} failures")  # fmt: skip
+    print(f"fuzz: {count} mutated plans (seed {seed}) through validate and compile in {elapsed:.1f} s: "
+          f"{rejected} rejected with a located message, {count - rejected - len(failures)} accepted, "
+          f"{len(failures)} failures (tracebacks or unlocated rejections)")  # fmt: skip
     return 1 if failures else 0
 
 

@@ -19,7 +19,8 @@ import fuzz  # noqa: E402
 def test_the_checker_catches_a_crash_and_an_unlocated_rejection(tmp_path: Path, monkeypatch) -> None:  # fmt: skip
     plan = tmp_path / "p.yaml"
     plan.write_text("isoplan: 1\n")
-    assert fuzz.check(plan) is None  # rejected, located: fine
+    assert fuzz.check(plan) is True  # rejected, located: fine
+    assert fuzz.check(Path(fuzz.ROOT / "plans" / "full.yaml")) is False  # accepted
     import isoplan.spec.compiler as compiler
 
     def boom(*a, **k):  # type: ignore[no-untyped-def]
@@ -39,5 +40,6 @@ def test_the_mutator_is_seeded() -> None:
 
 @pytest.mark.parametrize("part", range(2))
 def test_500_mutated_plans_give_no_traceback_and_only_located_rejections(part: int) -> None:
-    _, failures = fuzz.run(250, seed=20_000 + part)
+    rejected, failures = fuzz.run(250, seed=20_000 + part)
+    assert 0 < rejected < 250  # the mutations are both caught and (some) harmless
     assert failures == [], "\n\n".join(f"#{f.index} {f.seed_plan} [{f.mutation}] {f.step}:\n{f.detail}" for f in failures[:5])  # fmt: skip
