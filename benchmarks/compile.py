@@ -8,7 +8,9 @@ the ratio to the bare interpreter's ``import pydantic, yaml`` measured in the sa
 (issue 17 target: <= 5x). Then the maximum plan (``trials: 100000`` x 6 pose
 configurations = 600,000 trials): ``isoplan compile --jsonl`` and ``--json`` to a file
 (peak RSS, target <= 300 MB) and the start-up of ``isoplan run`` on the fake backend up to
-its first trials (peak RSS, target <= 500 MB), each in a fresh process.
+its first trial (when its first progress line, the end of storing the schedule and the
+first trial came; peak RSS, target <= 500 MB; exit 130 after SIGINT), each in a fresh
+process.
 """
 
 from __future__ import annotations
@@ -54,21 +56,28 @@ def import_baseline(runs: int = 5) -> float:
     return best
 
 
-def peak_rss(cmd: list[str], *, env: dict[str, str] | None = None, until: str | None = None) -> tuple[float, float, int]:  # fmt: skip
-    """(wall s, peak RSS MB, exit code) of ``cmd``; with ``until``, SIGINT once a line of its
-    stdout contains it (the run's start-up is over)."""
+def peak_rss(cmd: list[str], *, env: dict[str, str] | None = None, until: str | None = None) -> tuple[float, float, int, dict[str, float]]:  # fmt: skip
+    """(wall s, peak RSS MB, exit code, seconds from the start to the first line containing
+    each of ``until``'s texts) of ``cmd``; with ``until``, SIGINT once a line of its stdout
+    contains the last of them (the run's start-up is over)."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if until else subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, text=True)  # fmt: skip
+    seen: dict[str, float] = {}
     if until is not None:
         assert proc.stdout is not None
+        *marks, last = until.split("|")
         for line in proc.stdout:
-            if until in line:
+            for mark in marks:
+                if mark in line and mark not in seen:
+                    seen[mark] = time.perf_counter() - t0
+            if last in line:
+                seen[last] = time.perf_counter() - t0
                 proc.send_signal(signal.SIGINT)
                 break
         proc.stdout.close()
     _, status, usage = os.wait4(proc.pid, 0)
     proc.returncode = os.waitstatus_to_exitcode(status)
-    return time.perf_counter() - t0, usage.ru_maxrss / 1024, proc.returncode
+    return time.perf_counter() - t0, usage.ru_maxrss / 1024, proc.returncode, seen
 
 
 def maximum_plan(tmp: Path) -> None:
@@ -79,15 +88,16 @@ def maximum_plan(tmp: Path) -> None:
     plan.write_text(yaml.safe_dump(data, sort_keys=False))
     exe = [sys.executable, "-m", "isoplan.runner.cli"]
     for flag, target in (("--jsonl", 300), ("--json", 300)):
-        wall, rss, code = peak_rss([*exe, "compile", str(plan), flag, "-o", str(tmp / "out")])
+        wall, rss, code, _ = peak_rss([*exe, "compile", str(plan), flag, "-o", str(tmp / "out")])
         size = (tmp / "out").stat().st_size / 1e6
         verdict = "ok" if rss <= target and code == 0 else f"OVER (target <= {target} MB)"
         print(f"isoplan compile max plan (600,000 trials) {flag}: {wall:.1f} s, {size:.0f} MB written, peak RSS {rss:.0f} MB {verdict}")  # fmt: skip
     env = {**os.environ, "PYTHONPATH": str(ROOT / "tests")}
     run = [*exe, "run", str(plan), "--backend", "fakes:FakeBackend", "--store", str(tmp / "s.db"), "--accept-deviations", "--no-bag"]  # fmt: skip
-    wall, rss, code = peak_rss(run, env=env, until="[    10/")
+    wall, rss, code, seen = peak_rss(run, env=env, until="storing the schedule: |schedule stored: |[     1/600000]")  # fmt: skip
     verdict = "ok" if rss <= 500 and code == 130 else "OVER (target <= 500 MB, exit 130)"
-    print(f"isoplan run max plan: start-up to the 10th trial, then SIGINT: {wall:.1f} s, peak RSS {rss:.0f} MB, exit {code} {verdict}")  # fmt: skip
+    times = ", ".join(f"{what.strip(' :[')!r} at {t:.1f} s" for what, t in seen.items())
+    print(f"isoplan run max plan: start-up ({times}), then SIGINT: {wall:.1f} s in all, peak RSS {rss:.0f} MB, exit {code} {verdict}")  # fmt: skip
 
 
 def main() -> None:

@@ -302,19 +302,3 @@ def _check_versions(factory: BackendFactory, versions: tuple[str, str]) -> None:
             f"the driver isoplan {ours[0]} with {ours[1]}: install the same isoplan on the "
             "cluster (its image, or a runtime_env; docs/scale.md)"
         )
-
-
-def ray_results(
-    pending: Sequence[Trial],
-    factory: BackendFactory,
-    settings: RunSettings,
-    controller: StopController,
-    observer: Observer,
-) -> Iterator[TrialResult]:
-    """``run_schedule``'s source of results under ``--executor ray``."""
-    if not pending:
-        return
-    with RayExecutor(factory, settings) as executor:
-        where = settings.address or "a local Ray started for the run"
-        observer.note(f"executor: Ray, {executor.slots} tasks at once on {where}")
-        yield from executor.run(pending, controller, observer)

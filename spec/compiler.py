@@ -21,6 +21,7 @@ Passes, in order:
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import json
 import random
@@ -158,7 +159,14 @@ def compile_plan(plan: Plan) -> Schedule:
         PlanError: a combination refers to something the section does not define.
     """
     stream = stream_plan(plan)
-    return Schedule(stream.plan_hash, stream.plan_json, tuple(stream), stream.defaults_used)
+    collecting = gc.isenabled()
+    gc.disable()  # the trials hold no cycles: collections meanwhile would only rescan them
+    try:
+        trials = tuple(stream)
+    finally:
+        if collecting:
+            gc.enable()
+    return Schedule(stream.plan_hash, stream.plan_json, trials, stream.defaults_used)
 
 
 def stream_document(doc: Document) -> TrialStream:
@@ -327,7 +335,7 @@ class _TrialFactory:
     """
 
     def __init__(self, plan: Plan, clause: str, ctx: Context, config: Configuration):
-        from isoplan.spec.trial import Trial
+        from isoplan.spec.trial import SharedJSON, Trial
 
         self.trial_type = Trial
         params_json = canonical(dict(config.params))  # == canonical(params): a JSON round trip
@@ -363,14 +371,17 @@ class _TrialFactory:
             setup_steps=c.setup_steps,
         )
         self._fields = dict(vars(template))
-        self._fields["_json_base"] = template.to_json()  # shared by Trial.to_json
+        self._fields["_json_base"] = SharedJSON(template)  # for Trial.to_json, made when asked
 
     def make(self, repetition: int, order: int) -> Trial:
         tid = _finish_id(self._id_prefix, repetition)
+        fields = self._fields.copy()
+        fields["trial_id"] = tid
+        fields["repetition"] = repetition
+        fields["seed"] = _finish_seed(self._seed_prefix, tid)
+        fields["order"] = order
         trial = object.__new__(self.trial_type)
-        fields = vars(trial)
-        fields.update(self._fields)
-        fields.update(trial_id=tid, repetition=repetition, seed=_finish_seed(self._seed_prefix, tid), order=order)  # fmt: skip
+        object.__setattr__(trial, "__dict__", fields)
         return trial
 
 

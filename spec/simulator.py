@@ -35,7 +35,7 @@ Hertz = _si(units.FREQUENCY)
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, defer_build=True)
 
 
 class RobotProfile(_Strict):

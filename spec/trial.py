@@ -139,13 +139,14 @@ class Trial:
     def to_json(self) -> dict[str, Any]:
         """A plain JSON-compatible dict (lists for tuples); treat it as read-only.
 
-        Trials the compiler made share the JSON of their configuration (``_json_base``,
-        computed once per configuration); only the per-trial fields are filled in here.
+        Trials the compiler made share the JSON of their configuration (``_json_base``, a
+        :class:`SharedJSON` computed once per configuration, when first needed); only the
+        per-trial fields are filled in here.
         """
-        base = self.__dict__.get("_json_base")
-        if base is None:
+        shared = self.__dict__.get("_json_base")
+        if shared is None:
             return _jsonable(self)
-        out = dict(base)
+        out = dict(shared.get())
         out.update(trial_id=self.trial_id, repetition=self.repetition, seed=self.seed, order=self.order)  # fmt: skip
         return out
 
@@ -221,6 +222,23 @@ class TrialRecord:
         return tuple(e for e in self.events if e.kind == "contact")
 
 
+class SharedJSON:
+    """The JSON of a template trial, made on first use and shared by every trial copied
+    from it (the compiler's trials of one configuration: ``Trial.to_json``)."""
+
+    __slots__ = ("_json", "_trial")
+
+    def __init__(self, trial: Trial) -> None:
+        self._trial: Trial | None = trial
+        self._json: dict[str, Any] | None = None
+
+    def get(self) -> dict[str, Any]:
+        if self._json is None:
+            self._json = _jsonable(self._trial)
+            self._trial = None
+        return self._json
+
+
 _FIELDS: dict[type, tuple[str, ...]] = {}
 """Field names per dataclass type (``dataclasses.fields`` is slow to call per value)."""
 
@@ -229,9 +247,16 @@ def _jsonable(value: Any) -> Any:
     """JSON-compatible copy: dataclasses as dicts (field order), tuples as lists,
     non-finite floats as None, numpy scalars as Python numbers (``asdict`` without the
     deep copies)."""
-    if isinstance(value, (str, int, bool)) or value is None:
+    kind = type(value)
+    if kind is str or kind is int or kind is bool or value is None:
         return value
-    names = _FIELDS.get(type(value))
+    if kind is float:
+        return value if math.isfinite(value) else None
+    if kind is tuple or kind is list:
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (str, int, bool)):
+        return value
+    names = _FIELDS.get(kind)
     if names is None and is_dataclass(value) and not isinstance(value, type):
         names = _FIELDS[type(value)] = tuple(f.name for f in fields(value))
     if names is not None:
