@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -62,6 +63,8 @@ def peak_rss(cmd: list[str], *, env: dict[str, str] | None = None, until: str | 
     contains the last of them (the run's start-up is over)."""
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE if until else subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env, text=True)  # fmt: skip
+    peak = [0]
+    threading.Thread(target=_watch_memory, args=(proc, peak), daemon=True).start()
     seen: dict[str, float] = {}
     if until is not None:
         assert proc.stdout is not None
@@ -75,9 +78,21 @@ def peak_rss(cmd: list[str], *, env: dict[str, str] | None = None, until: str | 
                 proc.send_signal(signal.SIGINT)
                 break
         proc.stdout.close()
-    _, status, usage = os.wait4(proc.pid, 0)
-    proc.returncode = os.waitstatus_to_exitcode(status)
-    return time.perf_counter() - t0, usage.ru_maxrss / 1024, proc.returncode, seen
+    proc.wait()
+    return time.perf_counter() - t0, peak[0] / 1024, proc.returncode, seen
+
+
+def _watch_memory(proc: subprocess.Popen[str], peak: list[int]) -> None:
+    """The child's peak RSS in kB (``VmHWM`` of its own address space; ``wait4``'s
+    ``ru_maxrss`` would count this benchmark's memory too, the child being forked from it)."""
+    status = Path(f"/proc/{proc.pid}/status")
+    while proc.poll() is None:
+        try:
+            lines = status.read_text().splitlines()
+        except OSError:
+            return
+        peak[0] = max([peak[0]] + [int(x.split()[1]) for x in lines if x.startswith("VmHWM:")])
+        time.sleep(0.01)
 
 
 def maximum_plan(tmp: Path) -> None:

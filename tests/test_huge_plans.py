@@ -52,7 +52,7 @@ def test_stream_json_and_jsonl_equal_the_in_memory_schedule(tmp_path: Path, caps
 
 class _Run:
     """``isoplan run`` of a plan on the fake backend as a subprocess: its stdout lines with the
-    time each arrived, SIGINT, and the exit code, wall time and peak RSS (``wait4``)."""
+    time each arrived, SIGINT, and the exit code, wall time and peak RSS."""
 
     def __init__(self, plan: Path, store: Path, *extra: str) -> None:
         env = {**os.environ, "PYTHONPATH": str(TESTS)}
@@ -60,7 +60,23 @@ class _Run:
         self.proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
         self.lines: queue.Queue[tuple[float, str]] = queue.Queue()
         self.out: list[str] = []
+        self.peak_kb = 0
         threading.Thread(target=self._read, daemon=True).start()
+        threading.Thread(target=self._watch_memory, daemon=True).start()
+
+    def _watch_memory(self) -> None:
+        """The child's peak RSS (``VmHWM``, its own address space: ``wait4``'s ``ru_maxrss``
+        would also count this process, from which the child was forked)."""
+        status = Path(f"/proc/{self.proc.pid}/status")
+        while self.proc.returncode is None:
+            try:
+                text = status.read_text()
+            except OSError:
+                return
+            for line in text.splitlines():
+                if line.startswith("VmHWM:"):
+                    self.peak_kb = max(self.peak_kb, int(line.split()[1]))
+            time.sleep(0.01)
 
     def _read(self) -> None:
         assert self.proc.stdout is not None
@@ -83,7 +99,7 @@ class _Run:
         sent = time.monotonic()
         self.proc.send_signal(signal.SIGINT)
         while True:
-            pid, status, usage = os.wait4(self.proc.pid, os.WNOHANG)
+            pid, status = os.waitpid(self.proc.pid, os.WNOHANG)
             if pid:
                 break
             assert time.monotonic() - sent < timeout, "the run did not stop"
@@ -95,7 +111,7 @@ class _Run:
         time.sleep(0.2)  # the reader thread drains what was written before the exit
         while not self.lines.empty():
             self.out.append(self.lines.get()[1])
-        return self.proc.returncode, stopped, usage.ru_maxrss / 1024, err
+        return self.proc.returncode, stopped, self.peak_kb / 1024, err
 
 
 def _teardown_seconds() -> float:
