@@ -73,10 +73,9 @@ def peak_rss(cmd: list[str], *, env: dict[str, str] | None = None, until: str | 
             for mark in marks:
                 if mark in line and mark not in seen:
                     seen[mark] = time.perf_counter() - t0
-            if last in line:
+            if last in line and last not in seen:
                 seen[last] = time.perf_counter() - t0
-                proc.send_signal(signal.SIGINT)
-                break
+                proc.send_signal(signal.SIGINT)  # then read on: its last lines need a reader
         proc.stdout.close()
     proc.wait()
     return time.perf_counter() - t0, peak[0] / 1024, proc.returncode, seen
