@@ -453,7 +453,7 @@ def run_schedule(
                 if not todo:
                     continue
                 if executor is None:
-                    executor = opened.enter_context(_executor(factory, settings, confirm, ask, observer))  # fmt: skip
+                    executor = opened.enter_context(_executor(factory, settings, confirm, ask))  # fmt: skip
                 for result in executor.run(todo, controller, observer):
                     result = apply_conditions(result, check)
                     store.store_trial(run_id, result)
@@ -493,14 +493,12 @@ class Executor(Protocol):
 
 
 @contextmanager
-def _executor(factory: BackendFactory, settings: RunSettings, confirm: Confirmer, ask: Asker, observer: Observer) -> Iterator[Executor]:  # fmt: skip
+def _executor(factory: BackendFactory, settings: RunSettings, confirm: Confirmer, ask: Asker) -> Iterator[Executor]:  # fmt: skip
     """The run's executor: this process, ``settings.jobs`` worker processes, or Ray tasks."""
     if settings.executor == "ray":
         from isoplan.runner.ray_executor import RayExecutor
 
         with RayExecutor(factory, settings) as ray:
-            where = settings.address or "a local Ray started for the run"
-            observer.note(f"executor: Ray, {ray.slots} tasks at once on {where}")
             yield ray
     elif settings.jobs > 1:
         from isoplan.runner.pool import WorkerPool

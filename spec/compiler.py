@@ -139,12 +139,14 @@ class TrialStream:
         for s in self._sections:
             yield from _order(self.plan, s.name, s.ctx, s.configurations, s.n, s.offset, s.loads)  # fmt: skip
 
-    def first_trials(self) -> list[Trial]:
-        """The first trial of each clause (what a backend's capabilities are checked on)."""
+    def configuration_trials(self) -> list[Trial]:
+        """The first repetition of each configuration: what a schedule's needs of a backend
+        (capabilities, pre-flight) are judged on, the same for every repetition."""
         return [
-            next(_order(self.plan, s.name, s.ctx, s.configurations, s.n, s.offset, s.loads))
+            _TrialFactory(self.plan, s.name, s.ctx, c).make(0, s.offset)
             for s in self._sections
-            if s.n and s.configurations
+            if s.n
+            for c in s.configurations
         ]
 
     def header(self) -> dict[str, Any]:

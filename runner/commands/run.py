@@ -28,6 +28,7 @@ from isoplan.backends.base import Backend, BackendOptions
 from isoplan.backends.registry import backend_target, check_capabilities, load_backend
 from isoplan.runner.accounting import exit_code, run_results
 from isoplan.runner.bag import RunBag, bag_dir, segment_path
+from isoplan.runner.commands.check import before_run
 from isoplan.runner.commands.results import render
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
 from isoplan.runner.outcomes import Outcome, TrialResult
@@ -206,6 +207,7 @@ class _StartWatch:
 @click.option("--full", is_flag=True, help="Print every result as a table before the summary.")
 @click.option("--from", "from_run", metavar="RUN_ID", help="The run whose failed trials --failed reruns [default: the last run of this plan].")  # fmt: skip
 @click.option("--allow-missing", is_flag=True, help="Exit 0 even when a scheduled result could not be computed.")  # fmt: skip
+@click.option("--no-check", is_flag=True, help="Skip the robot's pre-flight check (isoplan check) before the first trial.")  # fmt: skip
 def command(
     plan_path: str,
     backend: str,
@@ -230,6 +232,7 @@ def command(
     full: bool,
     from_run: str | None,
     allow_missing: bool,
+    no_check: bool,
 ) -> int:
     """Execute a plan's trials on a backend and store the results.
 
@@ -241,6 +244,8 @@ def command(
     --resume), 3 a scheduled result could not be computed (--allow-missing accepts it),
     4 no result could be computed at all (e.g. every trial an infrastructure error),
     130 interrupted.
+    A backend with a pre-flight check (zenoh: 'isoplan check') runs it before the first
+    trial; a failing check starts nothing and records no run (exit 2; --no-check skips it).
     --clause, -k and --failed run part of the plan (recorded with the run, shown by
     'isoplan runs'); --failed --resume RUN reruns RUN's failed trials in RUN itself.
     The last line is always "run: <RUN_ID>".
@@ -261,7 +266,7 @@ def command(
     cls = load_backend(backend)
     stream = prepared.schedule
     trials: Callable[[], Iterable[Any]] = functools.partial(iter, stream)  # the trials to store
-    count, samples = stream.count, stream.first_trials()
+    count, samples = stream.count, stream.configuration_trials()
     if jobs is None:
         jobs = 0 if executor == "ray" else 1  # ray: as many tasks as the cluster has CPUs
     plan = prepared.plan
@@ -276,7 +281,9 @@ def command(
     flags = {"yes": yes, "jobs": jobs if jobs != 1 and executor == "local" else None, "fail-fast": fail_fast,
              "accept-deviations": accept_deviations, "retries": retries,
              "deadline-grace": deadline_grace if deadline_grace != 10.0 else None, "no-bag": no_bag,
-             "executor": executor if executor != "local" else None, "address": address}  # fmt: skip
+             "executor": executor if executor != "local" else None, "address": address, "no-check": no_check}  # fmt: skip
+    if resume is None and not no_check:  # before anything is recorded (exit 2 if it fails)
+        before_run(cls, plan, settings_map, samples)
 
     def hint_of(run_id: str) -> str:
         return _resume_hint(plan_path, run_id, store_path, backend, settings_map, flags)
@@ -284,6 +291,10 @@ def command(
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
+            if not no_check:  # with the settings of the first session (e.g. --connect)
+                before_run(
+                    cls, plan, settings_map or dict(run.options.get("settings", {})), samples
+                )
             if run.status == NOT_STARTED:  # a Ctrl-C may have cut its schedule short
                 _complete_schedule(store, run, prepared, store_path, hint_of(run.id))
             if selection:
@@ -407,7 +418,8 @@ def _interrupted_storing(store: Store, run_id: str, total: int, hint: str) -> No
 
 def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None) -> tuple[Callable[[], Iterator[Any]], int, list[Any], dict[str, Any]]:  # fmt: skip
     """The trials of a new run that ``selection`` keeps (a generator factory: the schedule
-    is streamed), their count, the first kept trial of each clause, and what to record."""
+    is streamed), their count, the first kept trial of each configuration, and what to
+    record."""
     outcomes: dict[str, str | None] = {}
     source = None
     if selection.failed:
@@ -423,7 +435,7 @@ def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_
     count, samples = 0, {}
     for t in kept():  # counted before the run is recorded: a selection of nothing records none
         count += 1
-        samples.setdefault(t.clause, t)
+        samples.setdefault((t.clause, t.configuration_key), t)
     record = {**selection.to_json(), "trials": count, "of": prepared.schedule.count}
     if source is not None:
         record["failed_of"] = source.id
