@@ -179,7 +179,7 @@ def test_signal_stops_cleanly_and_prints_the_resume_command(tmp_path: Path, sig,
     store = tmp_path / "s.db"
     cmd = [sys.executable, "-m", "isoplan.runner.cli", "run", str(plan), "--backend", "tests.fakes:FakeBackend", "--store", str(store), "-o", "sleep=0.05", "--jobs", str(jobs)]  # fmt: skip
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 180  # start-up under load; the loop ends at its target
     while time.monotonic() < deadline:
         time.sleep(0.05)
         if store.exists():

@@ -52,7 +52,7 @@ def test_sigkill_then_resume_keeps_every_trial_exactly_once(
     killed, progress = 0, []
     for target in targets:
         proc = _driver(store, jobs)
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 180  # start-up under load; the loop ends at its target
         while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
         time.sleep(rng.uniform(0.0, 0.012))  # land anywhere in a trial or its commit
@@ -100,7 +100,7 @@ def test_cli_sigkill_and_resume_last(tmp_path: Path) -> None:
     rng = random.Random(7)
     for i, target in enumerate(sorted(rng.sample(range(5, N - 5), 2))):
         proc = subprocess.Popen(base + (["--resume", "last"] if i else []), cwd=HERE.parent, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + 180  # start-up under load; the loop ends at its target
         while _stored(store) < target and proc.poll() is None and time.monotonic() < deadline:
             time.sleep(0.005)
         time.sleep(rng.uniform(0.0, 0.012))
