@@ -210,6 +210,7 @@ class RayExecutor:
         self.whole = False
         """Ray Client: a task returns its batch's results at its end (not streamed)."""
         self._trial_seconds: float | None = None
+        self._noted = False
         self._shipper = Shipper(factory)
         self._alone: set[str] = set()
         """Trials of a whole batch lost with its worker: which one was running is unknown,
@@ -275,8 +276,10 @@ class RayExecutor:
     ) -> Iterator[TrialResult]:
         """Execute ``trials`` on the cluster; yield each result as it arrives."""
         ray = self.ray
-        where = self.settings.address or "a local Ray started for the run"
-        observer.note(f"executor: Ray, {self.slots} tasks at once on {where}")
+        if not self._noted:  # once: the execution loop hands a run over in segments
+            where = self.settings.address or "a local Ray started for the run"
+            observer.note(f"executor: Ray, {self.slots} tasks at once on {where}")
+            self._noted = True
         queue: deque[Trial] = deque(trials)
         lost = LostAttempts(self.settings.retries)
         tasks: list[_Task] = []
@@ -394,17 +397,3 @@ def _check_versions(factory: BackendFactory, versions: tuple[str, str]) -> None:
             f"the driver isoplan {ours[0]} with {ours[1]}: install the same isoplan on the "
             "cluster (its image, or a runtime_env; docs/scale.md)"
         )
-
-
-def ray_results(
-    pending: Sequence[Trial],
-    factory: BackendFactory,
-    settings: RunSettings,
-    controller: StopController,
-    observer: Observer,
-) -> Iterator[TrialResult]:
-    """``run_schedule``'s source of results under ``--executor ray``."""
-    if not pending:
-        return
-    with RayExecutor(factory, settings) as executor:
-        yield from executor.run(pending, controller, observer)

@@ -8,7 +8,8 @@ plan and backend. The last line printed is always ``run: <RUN_ID>``.
 
 from __future__ import annotations
 
-import json
+import functools
+import itertools
 import math
 import os
 import shlex
@@ -16,6 +17,8 @@ import signal
 import socket
 import sys
 import threading
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,21 +33,20 @@ from isoplan.runner.commands.results import render
 from isoplan.runner.execute import BackendFactory, RunSettings, StopController, run_schedule
 from isoplan.runner.outcomes import Outcome, TrialResult
 from isoplan.runner.plan_diff import plan_changes
-from isoplan.runner.progress import make_progress
+from isoplan.runner.progress import ScheduleProgress, make_progress
 from isoplan.runner.prompts import Asker, Confirmer, TerminalConfirmer, auto_asker, auto_confirmer
 from isoplan.runner.selection import Selection, recorded
-from isoplan.runner.store import DEFAULT_STORE, RunRow, Store
+from isoplan.runner.store import DEFAULT_STORE, NOT_STARTED, RunRow, ScheduleInterrupted, Store
 from isoplan.spec.errors import IsoplanError, Issue, PlanError, UsageError
 
-NOT_STARTED = "not_started"
-"""Status of a run whose backend never opened: no trial ran; ``isoplan runs`` hides it."""
 EXIT_STOPPED = 1
 EXIT_INTERRUPTED = 130
 
 
 @dataclass(frozen=True)
 class Prepared:
-    """A plan loaded, compiled and validated, ready to run."""
+    """A plan loaded, compiled and validated, ready to run; ``schedule`` is a
+    ``TrialStream``: its trials are generated as the run's start-up stores them."""
 
     plan: Any
     schedule: Any
@@ -69,24 +71,21 @@ def prepare(plan_path: str, accept_deviations: bool) -> Prepared:
     Raises:
         PlanError: unreadable plan, or clause-4 errors without ``accept_deviations``.
     """
-    from isoplan.spec.compiler import compile_plan
+    from isoplan.spec.compiler import stream_plan
     from isoplan.spec.plan import load_plan
     from isoplan.spec.validator import validate_plan
 
     plan = load_plan(plan_path)
-    schedule = compile_plan(plan)
+    schedule = stream_plan(plan)
     findings = list(validate_plan(plan))
     errors = [f for f in findings if getattr(f, "level", "error") == "error"]
     if errors and not accept_deviations:
         issues = [Issue(f"{_finding(f, False)['message']}", field=f"clause {f.clause} {f.rule}") for f in errors]  # fmt: skip
         issues.append(Issue("the run is refused; pass --accept-deviations to run anyway and record them"))  # fmt: skip
         raise PlanError(issues)
-    plan_json = schedule.plan_json
-    if not isinstance(plan_json, str):
-        plan_json = json.dumps(plan_json, sort_keys=True)
     text = Path(plan_path).read_text(encoding="utf-8")
     recorded = [_finding(f, getattr(f, "level", "") == "error") for f in findings]
-    return Prepared(plan, schedule, text, plan_json, recorded)
+    return Prepared(plan, schedule, text, schedule.plan_json, recorded)
 
 
 def _settings(connect: str | None, log: str | None, profile: str | None, options: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
@@ -265,29 +264,39 @@ def command(
         raise UsageError("--clause and -k select the trials of a new run; with --resume use --failed")  # fmt: skip
     prepared = prepare(plan_path, accept_deviations)
     cls = load_backend(backend)
-    trials = tuple(prepared.schedule.trials)
+    stream = prepared.schedule
+    trials: Callable[[], Iterable[Any]] = functools.partial(iter, stream)  # the trials to store
+    count, samples = stream.count, stream.configuration_trials()
     if jobs is None:
         jobs = 0 if executor == "ray" else 1  # ray: as many tasks as the cluster has CPUs
     plan = prepared.plan
     chosen: dict[str, Any] = {}
     if selection and resume is None:
-        trials, chosen = _select_new(store_path, prepared, selection, from_run, trials)
-        if not trials:
+        trials, count, samples, chosen = _select_new(store_path, prepared, selection, from_run)
+        if not count:
             click.echo(f"nothing to rerun: {chosen['why']}")
             return 0
-    _check_backend(cls, trials, jobs, yes, executor, address)
+    _check_backend(cls, samples, jobs, yes, executor, address)
     cls(BackendOptions(plan=plan, settings=settings_map))  # checks settings (Backend.__init__)
     flags = {"yes": yes, "jobs": jobs if jobs != 1 and executor == "local" else None, "fail-fast": fail_fast,
              "accept-deviations": accept_deviations, "retries": retries,
              "deadline-grace": deadline_grace if deadline_grace != 10.0 else None, "no-bag": no_bag,
              "executor": executor if executor != "local" else None, "address": address, "no-check": no_check}  # fmt: skip
     if resume is None and not no_check:  # before anything is recorded (exit 2 if it fails)
-        before_run(cls, plan, settings_map, trials)
+        before_run(cls, plan, settings_map, samples)
+
+    def hint_of(run_id: str) -> str:
+        return _resume_hint(plan_path, run_id, store_path, backend, settings_map, flags)
+
     with Store(store_path, create=resume is None) as store:
         if resume is not None:
             run = _check_resume(store, resume, prepared, backend)
             if not no_check:  # with the settings of the first session (e.g. --connect)
-                before_run(cls, plan, settings_map or dict(run.options.get("settings", {})), trials)
+                before_run(
+                    cls, plan, settings_map or dict(run.options.get("settings", {})), samples
+                )
+            if run.status == NOT_STARTED:  # a Ctrl-C may have cut its schedule short
+                _complete_schedule(store, run, prepared, store_path, hint_of(run.id))
             if selection:
                 _select_rerun(store, run, selection)
             previous: str | None = run.status
@@ -295,7 +304,47 @@ def command(
             run = store.run(run.id)
             if not settings_map:  # the backend settings of the first session (e.g. --connect)
                 settings_map = dict(run.options.get("settings", {}))
+            interrupted = False
         else:
+            options = {
+                "jobs": jobs,
+                "executor": executor,
+                "address": address,
+                "settings": settings_map,
+                "yes": yes,
+                "fail_fast": fail_fast,
+                "defaults_used": list(stream.defaults_used),
+                **({"selection": chosen["selection"]} if chosen else {}),
+                "world": cls.world,
+            }
+            rid, interrupted = _create_run(store, trials(), count, plan_path, prepared, backend, str(cls.version), options, hint_of)  # fmt: skip
+            run, previous = store.run(rid), None
+        hint = hint_of(run.id)
+        try:
+            if interrupted:
+                raise KeyboardInterrupt
+            return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
+                            fail_fast, retries, deadline_grace, settings_map, no_bag, hint, previous, full, allow_missing, executor, address)  # fmt: skip
+        except KeyboardInterrupt:  # Ctrl-C before the execution loop took over the signal
+            if store.run(run.id).status != "running":
+                raise
+            store.finish_run(run.id, "interrupted")
+            click.echo(f"run interrupted before its first trial: nothing of this session ran\nresume with: {hint}\nrun: {run.id}")  # fmt: skip
+            return EXIT_INTERRUPTED
+
+
+def _create_run(store: Store, trials: Iterable[Any], count: int, plan_path: str, prepared: Prepared, backend: str, version: str, options: dict[str, Any], hint_of: Callable[[str], str]) -> tuple[str, bool]:  # fmt: skip
+    """Record a new run and store its schedule (streamed in batches, progress shown); return
+    the run id and whether a Ctrl-C came too late to stop the storing (the run is stored
+    whole: it is then marked interrupted, nothing of it ran).
+
+    Raises:
+        ScheduleInterrupted: Ctrl-C while the schedule was stored (at the next batch): the
+            run is left ``not_started`` with part of its schedule; ``--resume`` stores the rest.
+    """
+    plan = prepared.plan
+    with _storing(count, 0) as (stored, requested):
+        try:
             rid = store.create_run(
                 trials=trials,
                 plan_path=plan_path,
@@ -307,45 +356,96 @@ def command(
                 firmware=_get(plan, "robot", "firmware"),
                 site=_get(plan, "facility", "site"),
                 backend=backend,
-                backend_version=str(cls.version),
+                backend_version=version,
                 findings=prepared.findings,
-                options={
-                    "jobs": jobs,
-                    "executor": executor,
-                    "address": address,
-                    "settings": settings_map,
-                    "yes": yes,
-                    "fail_fast": fail_fast,
-                    "defaults_used": list(prepared.schedule.defaults_used),
-                    **({"selection": chosen["selection"]} if chosen else {}),
-                    "world": cls.world,
-                },
+                options=options,
+                progress=stored,
             )
-            run, previous = store.run(rid), None
-        return _execute(store, run, prepared, cls, backend, plan_path, store_path, jobs, yes,
-                        fail_fast, retries, deadline_grace, settings_map, no_bag, flags, previous, full, allow_missing, executor, address)  # fmt: skip
+        except ScheduleInterrupted as exc:
+            _interrupted_storing(store, exc.run_id, count, hint_of(exc.run_id))
+            raise
+    return rid, bool(requested)
 
 
-def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None, trials: tuple[Any, ...]) -> tuple[tuple[Any, ...], dict[str, Any]]:  # fmt: skip
-    """The trials of a new run that ``selection`` keeps, and what to record about it."""
+def _complete_schedule(store: Store, run: RunRow, prepared: Prepared, store_path: str, hint: str) -> None:  # fmt: skip
+    """Store the rest of a ``not_started`` run's schedule that a Ctrl-C cut short (the same
+    trials: the plan hash is the same, the selection is the recorded one)."""
+    chosen = run.options.get("selection")
+    if chosen:
+        trials, count, _, _ = _select_new(store_path, prepared, Selection.from_json(chosen), chosen.get("failed_of"))  # fmt: skip
+    else:
+        trials, count = functools.partial(iter, prepared.schedule), prepared.schedule.count
+    done = sum(store.counts(run.id).values())
+    if done >= count:
+        return
+    click.echo(f"run {run.id}: {done:,} of its {count:,} trials were stored; storing the rest")
+    with _storing(count, done) as (stored, _):
+        try:
+            store.store_schedule(run.id, itertools.islice(trials(), done, None), start=done, progress=stored)  # fmt: skip
+        except KeyboardInterrupt:
+            _interrupted_storing(store, run.id, count, hint)
+            raise
+
+
+@contextmanager
+def _storing(total: int, done: int) -> Iterator[tuple[Callable[[int], None], list[int]]]:
+    """While a schedule is stored: progress lines, and Ctrl-C takes effect at the next batch
+    (a ``KeyboardInterrupt`` from the progress callback), never inside a commit; the list
+    yielded holds a Ctrl-C that came after the last batch."""
+    progress = ScheduleProgress(sys.stdout, total, done)
+    requested: list[int] = []
+
+    def stored(n: int) -> None:
+        if requested:
+            raise KeyboardInterrupt
+        progress(done + n)
+
+    main = threading.current_thread() is threading.main_thread()
+    before = signal.signal(signal.SIGINT, lambda signum, frame: requested.append(signum)) if main else None  # fmt: skip
+    try:
+        yield stored, requested
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, before)
+    progress.done()
+
+
+def _interrupted_storing(store: Store, run_id: str, total: int, hint: str) -> None:
+    done = sum(store.counts(run_id).values())
+    click.echo(f"interrupted while storing the schedule: run {run_id} not started, {done:,} of {total:,} trials stored "  # fmt: skip
+               f"(listed by 'isoplan runs --all' only)\nresume with: {hint}\nrun: {run_id}")  # fmt: skip
+
+
+def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_run: str | None) -> tuple[Callable[[], Iterator[Any]], int, list[Any], dict[str, Any]]:  # fmt: skip
+    """The trials of a new run that ``selection`` keeps (a generator factory: the schedule
+    is streamed), their count, the first kept trial of each configuration, and what to
+    record."""
     outcomes: dict[str, str | None] = {}
     source = None
     if selection.failed:
         with Store(store_path, readonly=True) as store:
             source = _failed_source(store, prepared, from_run)
-            outcomes = {r.trial_id: r.outcome for r in store.trials(source.id)}
-        trials = tuple(t for t in trials if t.trial_id in outcomes)
-    kept = tuple(t for t in trials if selection.keeps(t, outcomes.get(t.trial_id)))
-    record = {**selection.to_json(), "trials": len(kept), "of": len(prepared.schedule.trials)}
+            outcomes = store.outcomes(source.id, completed=False)
+
+    def kept() -> Iterator[Any]:
+        for t in prepared.schedule:
+            if (not selection.failed or t.trial_id in outcomes) and selection.keeps(t, outcomes.get(t.trial_id)):  # fmt: skip
+                yield t
+
+    count, samples = 0, {}
+    for t in kept():  # counted before the run is recorded: a selection of nothing records none
+        count += 1
+        samples.setdefault((t.clause, t.configuration_key), t)
+    record = {**selection.to_json(), "trials": count, "of": prepared.schedule.count}
     if source is not None:
         record["failed_of"] = source.id
-    if kept:
+    if count:
         why = ""
     elif source is not None:
         why = f"every selected trial of run {source.id} completed"
     else:
-        raise UsageError(f"{selection.describe()} matches none of the {len(trials)} trials of the plan")  # fmt: skip
-    return kept, {"selection": record, "why": why}
+        raise UsageError(f"{selection.describe()} matches none of the {prepared.schedule.count} trials of the plan")  # fmt: skip
+    return kept, count, list(samples.values()), {"selection": record, "why": why}
 
 
 def _failed_source(store: Store, prepared: Prepared, from_run: str | None) -> RunRow:
@@ -364,9 +464,8 @@ def _failed_source(store: Store, prepared: Prepared, from_run: str | None) -> Ru
 
 def _select_rerun(store: Store, run: RunRow, selection: Selection) -> None:
     """``--failed --resume RUN``: RUN's selected trials that did not complete run again."""
-    rows = store.trials(run.id)
-    again = [r for r in rows if r.outcome not in (None, "completed", "skipped") and selection.keeps(r, r.outcome)]  # fmt: skip
-    store.mark_rerun(run.id, [r.trial_id for r in again], selection.to_json())
+    again = [r.trial_id for r in store.iter_trials(run.id) if r.outcome not in (None, "completed", "skipped") and selection.keeps(r, r.outcome)]  # fmt: skip
+    store.mark_rerun(run.id, again, selection.to_json())
 
 
 def _after_failed_resume(previous: str) -> str:
@@ -382,7 +481,7 @@ def _get(obj: Any, *names: str) -> Any:
     return str(obj)
 
 
-def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool, flags: dict[str, Any], previous: str | None, full: bool = False, allow_missing: bool = False, executor: str = "local", address: str | None = None) -> int:  # fmt: skip
+def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], backend: str, plan_path: str, store_path: str, jobs: int, yes: bool, fail_fast: bool, retries: int | None, deadline_grace: float, settings_map: dict[str, Any], no_bag: bool, hint: str, previous: str | None, full: bool = False, allow_missing: bool = False, executor: str = "local", address: str | None = None) -> int:  # fmt: skip
     out = sys.stdout
     from isoplan.spec.validator import validate_conditions
 
@@ -396,7 +495,6 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
         BackendOptions(plan=plan, settings=settings_map, run_dir=str(run_dir)),
     )
     progress = _StartWatch(make_progress(out))
-    hint = _resume_hint(plan_path, run.id, store_path, backend, settings_map, flags)
     confirm: Confirmer
     ask: Asker
     if not cls.operator or yes:
@@ -407,7 +505,7 @@ def _execute(store: Store, run: RunRow, prepared: Prepared, cls: type[Backend], 
         confirm, ask = terminal, terminal.ask
     bag = None if no_bag else RunBag(segment_path(store_path, run.id), run.started)
     if bag is not None and run.resumes:
-        missing = [r for r in store.trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
+        missing = [r for r in store.iter_trials(run.id) if r.outcome not in (None, Outcome.SKIPPED.value) and r.trial_id not in bag.in_earlier_segments]  # fmt: skip
         if missing:
             bag.backfill(
                 TrialResult(
