@@ -164,9 +164,31 @@ def sim_robot_process(router: str, plan: Path, speed: str, convention: str | Non
         cmd += ["--convention", convention]
     sim = subprocess.Popen(cmd, stderr=subprocess.DEVNULL)
     try:
+        wait_for_trial_channel(router, sim)
         yield sim
     finally:
         stop_process(sim)
+
+
+def wait_for_trial_channel(router: str, proc: Any, seconds: float = 180.0) -> None:
+    """Wait until a simulated robot serves the emulated operator channel (``isoplan/trial``,
+    no namespace), so that the run's pre-flight can offer it the first trial (a robot still
+    importing drake would miss that offer). Start-up on a loaded host: up to ``seconds``."""
+    from isoplan.backends.zenoh.keys import TRIAL_CHANNEL
+    from isoplan.backends.zenoh.link import LinkSettings, open_session
+
+    session = open_session(LinkSettings(connect=(router,), mode="client"))
+    try:
+        querier = session.declare_querier(TRIAL_CHANNEL)
+        end = time.monotonic() + seconds
+        while not querier.matching_status.matching:
+            assert proc.poll() is None, f"the simulated robot exited ({proc.returncode})"
+            assert time.monotonic() < end, (
+                f"no simulated robot on {TRIAL_CHANNEL} after {seconds} s"
+            )
+            time.sleep(0.05)
+    finally:
+        session.close()
 
 
 def stored_count(store: Path) -> int:

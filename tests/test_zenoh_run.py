@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fakes import free_endpoint, sim_robot_process, stop_process
+from fakes import free_endpoint, sim_robot_process, stop_process, wait_for_trial_channel
 from isoplan.backends.zenoh.link import LinkSettings
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.drake, pytest.mark.slow]
@@ -125,6 +125,7 @@ def test_faults_mid_run_are_infrastructure_errors_and_the_run_goes_on(
     cmd = [sys.executable, "-m", "isoplan.runner.cli", "sim-robot", "--connect", router,
            "--plan", str(plan), "--speed", SPEED]  # fmt: skip
     procs = [subprocess.Popen([*cmd, "--fault", json.dumps(fault)], stderr=subprocess.DEVNULL)]
+    wait_for_trial_channel(router, procs[0])
     stop = threading.Event()
 
     def restart_when_dead() -> None:  # the lab brings a crashed robot back
