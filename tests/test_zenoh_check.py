@@ -257,7 +257,14 @@ def test_nothing_on_the_network_names_the_bridge(router: str) -> None:
     report = check(router, profile("ros2dds"))
     assert [p.key for p in report.errors][-1] == "link"
     assert "zenoh-bridge-ros2dds is not running" in report.errors[-1].fix
+    assert "sim-robot" not in report.errors[-1].fix  # no trial was offered
     assert not any(k.alive for k in report.keys)
+
+
+def test_an_unanswered_trial_offer_names_a_simulated_robot_still_starting(router: str) -> None:
+    report = check(router, profile("ros2dds"), offer=pose_trial())
+    assert [p.key for p in report.errors][-1] == "link"
+    assert "isoplan sim-robot) still starting answers no trial offer" in report.errors[-1].fix
 
 
 def test_names_that_are_not_ros_names_are_named(router: str) -> None:

@@ -117,6 +117,8 @@ class _Check:
         self.entities: list[Any] = []
         self.graph: list[GraphEntity] = []
         self._attachment_named = False
+        self.offer_unanswered = False
+        """A trial was offered and no simulated robot answered (a real robot never does)."""
 
     # wire --------------------------------------------------------------------------------
 
@@ -173,9 +175,11 @@ class _Check:
 
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
         payload = json.dumps(trial.to_json()).encode()
+        self.offer_unanswered = True
         for reply in self.session.get(
             key, payload=payload, timeout=self.profile.timeouts.reconnect
         ):
+            self.offer_unanswered = False
             if reply.ok is not None:
                 time.sleep(SETTLE)
             else:
@@ -764,6 +768,11 @@ class _Check:
             fix = (
                 f"zenoh-bridge-ros2dds is not running or not connected to {self.link.describe()}: "
                 "start it on the robot (zenoh-bridge-ros2dds -e tcp/<this PC>:7447, or -l)"
+            )
+        if self.offer_unanswered:
+            fix += (
+                "; a simulated robot (isoplan sim-robot) still starting answers no trial offer: "
+                "start the run once it prints its 'sim-robot:' line"
             )
         self.problems.append(
             Problem("link", "error", "nothing at all was published on the Zenoh network", fix)
