@@ -381,7 +381,7 @@ class FakeBackend(Backend):
             import signal
 
             signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
-            time.sleep(deadline + 30.0)
+            time.sleep(deadline + 300.0)
         record = fake_record(trial)
         if action == "stuck":
             record.termination = "time_limit"

@@ -238,7 +238,7 @@ def test_a_worker_stuck_past_its_deadline_is_killed_and_its_trial_retried(cluste
     factory = make_factory("fakes:FakeBackend", {"order:1": ["block", "ok"]}, state_dir=str(tmp_path))  # fmt: skip
     started = time.monotonic()
     store, rid, summary, _ = run_fake(tmp_path, trials, factory, RunSettings(executor="ray", deadline_grace=0.0))  # fmt: skip
-    assert time.monotonic() - started < 35  # killed, not waited for (it would sleep 35 s)
+    assert time.monotonic() - started < 150  # killed, not waited for (it would sleep 305 s)
     rows = store.trials(rid)
     assert [r.outcome for r in rows] == ["completed"] * 3 and [r.attempts for r in rows] == [
         1,

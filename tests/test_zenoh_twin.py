@@ -54,6 +54,9 @@ def lab_profile(tmp_path: Path, convention: str, distro: str, goal: str = "actio
     path.write_text(
         f"convention: {convention}\nros_distro: {distro}\nnamespace: twin\ngoal: {goal}\n"
         "topics: {map: null, cmd_vel: cmd_vel}\n"
+        # a loaded host can starve the twin's publisher for seconds; silence as a fault has
+        # its own tests (test_zenoh_run), this one checks outcomes and poses
+        "timeouts: {robot_silence: 60}\n"
     )
     return path
 
