@@ -46,10 +46,11 @@ def _read(con: sqlite3.Connection, topic: str, path: Path) -> list[PoseColumns]:
         ids,
     )
     parts = []
+    verified: set[tuple[object, ...]] = set()  # each layout compared with rosbags once
     while batch := cursor.fetchmany(BATCH):
         log_ns = np.fromiter((r[0] for r in batch), np.int64, len(batch))
         blobs = [r[1] for r in batch]
         size = np.fromiter((len(b) for b in blobs), np.int64, len(blobs))
         data = np.concatenate(([0], np.cumsum(size)[:-1]))
-        parts.append(decode(np.frombuffer(b"".join(blobs), np.uint8), data, size, log_ns))
+        parts.append(decode(np.frombuffer(b"".join(blobs), np.uint8), data, size, log_ns, verified))
     return parts

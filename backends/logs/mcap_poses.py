@@ -187,6 +187,10 @@ class _Channels:
         self.targets: set[int] = set()
         self.tf: dict[int, str] = {}
         self.others: dict[int, str] = {}
+        self.bulk: set[int] = set()
+        """Channel ids decoded in bulk: the pose topic's and the TF topics'."""
+        self.wanted = np.zeros(0, np.uint16)
+        """``bulk``, sorted, for numpy membership tests."""
         self.verified: set[tuple[object, ...]] = set()
         """Record layouts already compared with rosbags (first and last record)."""
         self.out: PoseColumns | None = None
@@ -216,16 +220,13 @@ class _Channels:
             self.tf[channel.id] = channel.topic
         else:
             self.targets.add(channel.id)
+        self.bulk.add(channel.id)
+        self.wanted = np.asarray(sorted(self.bulk), np.uint16)
 
     def keep(self, channel: int, record: bytes) -> None:
         """Keep a message record (opcode onwards) of one of the ``others`` topics."""
         (log_ns,) = struct.unpack_from("<Q", record, 15)
         self.raw[self.others[channel]].append((log_ns, record[_MSG_HEAD:]))
-
-    @property
-    def bulk(self) -> set[int]:
-        """Channel ids decoded in bulk (the pose topic and the TF topics)."""
-        return self.targets | set(self.tf)
 
     def by_channel(self, u8: np.ndarray, starts: np.ndarray) -> dict[int, np.ndarray]:
         """The message records at ``starts`` (bulk channels only) by channel id."""
@@ -347,22 +348,16 @@ def _walk(buf: bytes, state: _Channels) -> np.ndarray:
     found: list[np.ndarray] = []
     unpack, pos, end = _HEAD.unpack_from, 0, len(buf)
     u8 = np.frombuffer(buf, np.uint8)
-
-    def bulk_channels() -> tuple[set[int], np.ndarray]:
-        ids = state.targets | set(state.tf)
-        return ids, np.asarray(sorted(ids), np.uint16)
-
-    bulk, wanted = bulk_channels()
     while pos + 9 <= end:
         op, length = unpack(buf, pos)
         if op == OP_MESSAGE:
             channel = buf[pos + 9] | buf[pos + 10] << 8
-            if channel in bulk:
+            if channel in state.bulk:
                 rec = 9 + length
                 offs = pos + np.arange((end - pos) // rec, dtype=np.int64) * rec
                 table = u8[offs[:, None] + np.arange(11)]
                 ok = (table[:, 0] == OP_MESSAGE) & (table[:, 1:9].copy().view("<u8")[:, 0] == length)  # fmt: skip
-                ok &= np.isin(table[:, 9:11].copy().view("<u2")[:, 0], wanted)
+                ok &= np.isin(table[:, 9:11].copy().view("<u2")[:, 0], state.wanted)
                 run = int(np.argmin(ok)) if not ok.all() else ok.size
                 found.append(offs[:run])
                 pos += run * rec
@@ -371,7 +366,6 @@ def _walk(buf: bytes, state: _Channels) -> np.ndarray:
                 state.keep(channel, buf[pos : pos + 9 + length])
         elif op in (OP_SCHEMA, OP_CHANNEL):
             state.register(op, buf[pos + 9 : pos + 9 + length])
-            bulk, wanted = bulk_channels()
         pos += 9 + length
     return np.concatenate(found) if found else np.zeros(0, np.int64)
 

@@ -214,11 +214,9 @@ def _planar_at(e: Edge, t: np.ndarray, own: slice | None = None) -> tuple[np.nda
     slerp does for rotations about z); at its own samples ``own`` when given."""
     if e.static or e.t_ns.size == 1:
         n = t.size
-        yaw0 = 2.0 * np.arctan2(e.q[0, 2], e.q[0, 3])
-        return np.full(n, e.xyz[0, 0]), np.full(n, e.xyz[0, 1]), np.full(n, yaw0)
+        return np.full(n, e.xyz[0, 0]), np.full(n, e.xyz[0, 1]), np.full(n, e.yaw[0])
     if own is not None:
-        q = e.q[own]
-        return e.xyz[own, 0], e.xyz[own, 1], 2.0 * np.arctan2(q[:, 2], q[:, 3])
+        return e.xyz[own, 0], e.xyz[own, 1], e.yaw[own]
     hi = np.clip(np.searchsorted(e.t_ns, t, side="left"), 1, e.t_ns.size - 1)
     lo = hi - 1
     f = np.clip((t - e.t_ns[lo]) / (e.t_ns[hi] - e.t_ns[lo]).astype(float), 0.0, 1.0)
