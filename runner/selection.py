@@ -13,6 +13,7 @@ A selection is recorded with the run (``options.selection`` of the run; docs/sto
 from __future__ import annotations
 
 import fnmatch
+import functools
 import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -121,20 +122,22 @@ class Selection:
     def of(cls, clauses: Iterable[str], expression: str | None, failed: bool) -> Selection:
         """From the command-line options (checked: known clauses, a valid expression)."""
         sel = cls(tuple(clause_name(c) for c in clauses), expression or None, failed)
-        sel._matcher()  # parse now: a bad expression is bad input before anything runs
+        sel._matcher  # noqa: B018 - parse now: a bad expression is bad input before anything runs
         return sel
 
     def __bool__(self) -> bool:
         return bool(self.clauses or self.expression or self.failed)
 
+    @functools.cached_property
     def _matcher(self) -> Matcher | None:
+        """The parsed ``-k`` expression, parsed once (``matches`` runs for every trial)."""
         return parse_expression(self.expression) if self.expression else None
 
     def matches(self, clause: str, configuration: str, trial_id: str = "") -> bool:
         """Whether a trial (or a result of a configuration) is selected by clause and -k."""
         if self.clauses and clause not in self.clauses:
             return False
-        matcher = self._matcher()
+        matcher = self._matcher
         return matcher is None or matcher(f"{clause} {configuration} {trial_id}".lower())
 
     def keeps(self, trial: Any, outcome: str | None = None) -> bool:

@@ -61,17 +61,19 @@ def render_all(figures: Sequence[Figure]) -> list[str]:
     """The ``<svg>`` text of each figure, in order, drawn on every core the process may use.
 
     Each figure is drawn independently with the same salt, so the bytes are the same as
-    :func:`render_svg` one by one; a single core or a single figure draws in-process.
+    :func:`render_svg` one by one; a single core, a single figure or a platform without
+    ``fork`` draws in-process.
     """
-    workers = min(len(os.sched_getaffinity(0)), len(figures))
-    if workers < 2:
-        return [render_svg(f) for f in figures]
     import multiprocessing
+
+    cores = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else range(os.cpu_count() or 1)  # fmt: skip
+    workers = min(len(cores), len(figures))
+    if workers < 2 or "fork" not in multiprocessing.get_all_start_methods():
+        return [render_svg(f) for f in figures]
     from concurrent.futures import ProcessPoolExecutor
 
-    import matplotlib  # imported once here, inherited by the forked workers
+    import matplotlib  # noqa: F401 - imported once here, inherited by the forked workers
 
-    matplotlib.use("Agg", force=False)
     context = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
         return list(pool.map(render_svg, figures))
