@@ -201,10 +201,10 @@ def command(
     """
     from isoplan.backends.base import BackendOptions
     from isoplan.backends.registry import load_backend
-    from isoplan.runner.commands.run import _settings
     from isoplan.runner.results_layout import output_width
+    from isoplan.runner.settings import backend_settings
 
-    settings = _settings(connect, None, profile, options)
+    settings = backend_settings(connect, None, profile, options)
     plan, trials = None, ()
     if plan_path is not None:
         from isoplan.spec.compiler import compile_plan

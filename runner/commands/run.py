@@ -36,6 +36,7 @@ from isoplan.runner.plan_diff import plan_changes
 from isoplan.runner.progress import ScheduleProgress, make_progress
 from isoplan.runner.prompts import Asker, Confirmer, TerminalConfirmer, auto_asker, auto_confirmer
 from isoplan.runner.selection import Selection, recorded
+from isoplan.runner.settings import backend_settings
 from isoplan.runner.store import DEFAULT_STORE, NOT_STARTED, RunRow, ScheduleInterrupted, Store
 from isoplan.spec.errors import IsoplanError, Issue, PlanError, UsageError
 
@@ -86,19 +87,6 @@ def prepare(plan_path: str, accept_deviations: bool) -> Prepared:
     text = Path(plan_path).read_text(encoding="utf-8")
     recorded = [_finding(f, getattr(f, "level", "") == "error") for f in findings]
     return Prepared(plan, schedule, text, schedule.plan_json, recorded)
-
-
-def _settings(connect: str | None, log: str | None, profile: str | None, options: tuple[str, ...]) -> dict[str, Any]:  # fmt: skip
-    settings: dict[str, Any] = {}
-    for name, value in (("connect", connect), ("log", log), ("profile", profile)):
-        if value is not None:
-            settings[name] = value
-    for item in options:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise UsageError(f"--option expects KEY=VALUE, got '{item}'")
-        settings[key.strip()] = value
-    return settings
 
 
 def _check_backend(cls: type[Backend], trials: Any, jobs: int, yes: bool, executor: str = "local", address: str | None = None) -> None:  # fmt: skip
@@ -256,7 +244,7 @@ def command(
         raise UsageError(
             f"--deadline-grace must be a finite number of seconds, not {deadline_grace}"
         )
-    settings_map = _settings(connect, log, profile, options)
+    settings_map = backend_settings(connect, log, profile, options)
     selection = Selection.of(clauses, expression, failed)
     if from_run is not None and not failed:
         raise UsageError("--from names the run whose failed trials --failed reruns; add --failed")

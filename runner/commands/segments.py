@@ -29,13 +29,13 @@ def command(log: str, plan_path: str, profile: str | None, options: tuple[str, .
     from isoplan.backends.replay import ReplayBackend
     from isoplan.backends.replay.auto import find_segments, mismatch_message, segment_table
     from isoplan.backends.replay.manifest import manifest_text
-    from isoplan.runner.commands.run import _settings
+    from isoplan.runner.settings import backend_settings
     from isoplan.spec.compiler import compile_plan
     from isoplan.spec.plan import load_plan
 
     plan = load_plan(plan_path)
     trials = sorted(compile_plan(plan).trials, key=lambda t: t.order)
-    settings = _settings(None, log, profile, options) | {"schedule": trials}
+    settings = backend_settings(None, log, profile, options) | {"schedule": trials}
     backend = ReplayBackend(BackendOptions(plan=plan, settings=settings))
     path = backend.log
     if path.is_dir() and not (path / "metadata.yaml").is_file():
