@@ -53,7 +53,7 @@ from .frames import Planar
 from .keys import EVENT_CHANNEL, TRIAL_CHANNEL, Attacher, AttachmentStyle, KeyScheme
 from .link import LinkSettings, open_session
 from .nav_client import GoalHandle, NavClient
-from .operator import Operator
+from .operator import Operator, offer_trial
 from .streams import EventStream, LatestStream, PoseStream, declare_subscriber
 
 POLL = 0.01
@@ -371,24 +371,10 @@ class ZenohBackend(Backend):
         return done
 
     def _offer_trial(self, trial: Trial) -> str | None:
-        """Query the emulated operator channel; return who set the world up, if anyone.
-
-        A simulated robot builds the trial's world before it answers (seconds on a busy host,
-        more after a restart), so the query waits as long as a silent robot is waited for
-        (``timeouts.reconnect``); with no simulated robot on the channel it returns at once."""
-        import json
-
+        """Query the emulated operator channel (:func:`.operator.offer_trial`), waiting as
+        long as a silent robot is waited for (``timeouts.reconnect``)."""
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
-        payload = json.dumps(trial.to_json()).encode()
-        wait = self.profile.timeouts.reconnect
-        for reply in self._session.get(key, payload=payload, timeout=wait):
-            if reply.ok is not None:
-                return reply.ok.payload.to_bytes().decode(errors="replace")
-            raise TrialAborted(
-                f"{key}: the simulated robot refused trial {trial.trial_id}: "
-                f"{reply.err.payload.to_bytes().decode(errors='replace')}"
-            )
-        return None
+        return offer_trial(self._session, key, trial, self.profile.timeouts.reconnect)
 
     def _check_protocol(self) -> None:
         streams = [self.ground_truth, self.odom, self.map, self.observer, *self.sensors.values(), *self.nav.values(), self.watch]  # fmt: skip

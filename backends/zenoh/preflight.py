@@ -171,27 +171,26 @@ class _Check:
 
     def _offer(self, trial: Any) -> None:
         """The emulated operator channel: a simulated robot sets the trial's world up."""
-        import json
+        from isoplan.spec.errors import TrialAborted
+
+        from .operator import offer_trial
 
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
-        payload = json.dumps(trial.to_json()).encode()
-        self.offer_unanswered = True
-        for reply in self.session.get(
-            key, payload=payload, timeout=self.profile.timeouts.reconnect
-        ):
-            self.offer_unanswered = False
-            if reply.ok is not None:
-                time.sleep(SETTLE)
-            else:
-                self.problems.append(
-                    Problem(
-                        "isoplan/trial",
-                        "error",
-                        f"the simulated robot refused the first trial: {reply.err.payload.to_bytes().decode(errors='replace')}",
-                        "check the plan against the simulated robot (isoplan sim-robot --plan PLAN)",
-                    )
+        try:
+            answer = offer_trial(self.session, key, trial, self.profile.timeouts.reconnect)
+        except TrialAborted as exc:
+            self.problems.append(
+                Problem(
+                    "isoplan/trial",
+                    "error",
+                    str(exc),
+                    "check the plan against the simulated robot (isoplan sim-robot --plan PLAN)",
                 )
-            break
+            )
+            return
+        self.offer_unanswered = answer is None
+        if answer is not None:
+            time.sleep(SETTLE)
 
     # the check ----------------------------------------------------------------------------
 
