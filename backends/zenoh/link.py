@@ -144,5 +144,11 @@ def open_session(link: LinkSettings) -> Any:
     try:
         return zenoh.open(link.config())
     except zenoh.ZError as exc:
-        reason = str(exc).split(" at /")[0]  # drop zenoh's Rust source location
-        raise BackendUnavailable(f"cannot open Zenoh session {link.describe()}: {reason}") from exc
+        raise BackendUnavailable(
+            f"cannot open Zenoh session {link.describe()}: {zenoh_reason(exc)}"
+        ) from exc
+
+
+def zenoh_reason(exc: BaseException) -> str:
+    """A Zenoh error's text without the Rust source location zenoh appends (`` at /…``)."""
+    return str(exc).split(" at /")[0]

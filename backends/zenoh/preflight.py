@@ -45,7 +45,7 @@ from .keys import (
     strip_slashes,
     type_hash,
 )
-from .link import LinkSettings
+from .link import LinkSettings, zenoh_reason
 from .preflight_probes import ActionProbe, KeyLog, Probe, sample_rate
 from .preflight_report import KeyResult, Needs, PreflightReport, Problem
 from .ros_graph import GraphEntity, parse_token, ros_type_name
@@ -98,8 +98,9 @@ def check_robot(
     try:
         return _Check(session, link, profile, needs, window).run(offer)
     except zenoh.ZError as exc:
-        reason = str(exc).split(" at /")[0]  # drop zenoh's Rust source location
-        raise BackendUnavailable(f"Zenoh refused the pre-flight check: {reason}") from exc
+        raise BackendUnavailable(
+            f"Zenoh refused the pre-flight check: {zenoh_reason(exc)}"
+        ) from exc
     finally:
         session.close()
 
