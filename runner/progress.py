@@ -78,17 +78,7 @@ class PlainProgress(Observer):
         )
 
     def _write(self, line: str) -> None:
-        """Print a line wrapped to the output's width (at spaces, never inside a word); a
-        closed output (e.g. ``| head``) never stops the run."""
-        if self.out is None:
-            return
-        from isoplan.runner.results_layout import output_width, wrap
-
-        try:
-            self.out.write("\n".join(wrap(line, output_width())) + "\n")
-            self.out.flush()
-        except (OSError, ValueError):
-            self.out = None  # type: ignore[assignment]
+        self.out = _write_line(self.out, line)  # type: ignore[assignment]
 
     def eta(self) -> str:
         if not self._done_here:
@@ -202,11 +192,7 @@ class ScheduleProgress:
             self._write(f"schedule stored: {self.total:,} trials in {_duration(time.monotonic() - self._t0)}")  # fmt: skip
 
     def _write(self, line: str) -> None:
-        try:
-            self.out.write(line + "\n")
-            self.out.flush()
-        except (OSError, ValueError):
-            pass  # a closed output (e.g. ``| head``) never stops the run
+        self.out = _write_line(self.out, line)  # type: ignore[assignment]
         self.lines += 1
 
 
@@ -216,6 +202,22 @@ def make_progress(out: TextIO | None = None, *, live: bool | None = None) -> Pla
     if live is None:
         live = out.isatty()
     return LiveProgress(out) if live else PlainProgress(out)
+
+
+def _write_line(out: TextIO | None, line: str) -> TextIO | None:
+    """Print ``line`` wrapped to the output's width (at spaces, never inside a word); the
+    output, or None once it is closed (e.g. ``| head``: a closed output never stops the run,
+    and is not written to again)."""
+    if out is None:
+        return None
+    from isoplan.runner.results_layout import output_width, wrap
+
+    try:
+        out.write("\n".join(wrap(line, output_width())) + "\n")
+        out.flush()
+    except (OSError, ValueError):
+        return None
+    return out
 
 
 def _duration(seconds: float) -> str:
