@@ -556,12 +556,13 @@ class Store:
             raise StoreError(f"no trial {trial_id} in run {run_id} of {self.name}")
         return TrialRow(**rows[0])
 
-    def outcomes(self, run_id: str, *, completed: bool = True) -> dict[str, str | None]:
-        """trial id -> stored outcome (None: pending) of the run's trials, without the trials
-        themselves; ``completed=False`` leaves the completed ones out."""
-        sql = "SELECT trial_id, outcome FROM trials WHERE run_id = :rid"
-        if not completed:
-            sql += " AND (outcome IS NULL OR outcome <> 'completed')"
+    def unfinished(self, run_id: str) -> dict[str, str | None]:
+        """trial id -> stored outcome (None: pending) of the run's trials that did not
+        complete (``--failed``), without the trials themselves."""
+        sql = (
+            "SELECT trial_id, outcome FROM trials WHERE run_id = :rid"
+            " AND (outcome IS NULL OR outcome <> 'completed')"
+        )
         rows = self._rows(sql, rid=self.resolve(run_id))
         return {r["trial_id"]: r["outcome"] for r in rows}
 

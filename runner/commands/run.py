@@ -413,7 +413,7 @@ def _select_new(store_path: str, prepared: Prepared, selection: Selection, from_
     if selection.failed:
         with Store(store_path, readonly=True) as store:
             source = _failed_source(store, prepared, from_run)
-            outcomes = store.outcomes(source.id, completed=False)
+            outcomes = store.unfinished(source.id)
 
     def kept() -> Iterator[Any]:
         for t in prepared.schedule:
