@@ -117,6 +117,13 @@ class Backend(ABC):
         ``trial`` on a worker without this one's world: what the trial needs, nothing more."""
         raise NotImplementedError(f"backend '{self.name}' does not ship its trials")
 
+    @classmethod
+    def preflight(cls, options: BackendOptions, trials: Any, *, window: float | None = None) -> Any:  # fmt: skip
+        """(optional) Check the world before the first trial of ``trials`` (one per
+        configuration): a report with ``ok``, ``summary()`` and ``problems``, or None for a
+        backend with nothing to check (``isoplan check``, and ``run`` before its first trial)."""
+        return None
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release everything ``open`` acquired. Idempotent."""
 

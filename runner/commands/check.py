@@ -116,14 +116,6 @@ def _plain(keys: Sequence[Any], cells: Sequence[Sequence[str]], width: int) -> l
     return out
 
 
-def preflight(cls: type, options: Any, trials: Sequence[Any], window: float | None = None) -> Any:
-    """The backend's pre-flight report for ``trials``, or None when ``cls`` has no check."""
-    hook = getattr(cls, "preflight", None)
-    if hook is None:
-        return None
-    return hook(options, trials, window=window)
-
-
 def before_run(cls: type, plan: Any, settings: dict[str, Any], trials: Sequence[Any]) -> None:
     """``isoplan run``: the backend's pre-flight check before the first trial. A failing one
     prints its report and raises ``PreflightFailed`` (exit 2: nothing is recorded); a passing
@@ -131,7 +123,7 @@ def before_run(cls: type, plan: Any, settings: dict[str, Any], trials: Sequence[
     from isoplan.backends.base import BackendOptions
     from isoplan.runner.results_layout import output_width
 
-    report = preflight(cls, BackendOptions(plan=plan, settings=settings), trials)
+    report = cls.preflight(BackendOptions(plan=plan, settings=settings), trials)
     if report is None:
         return
     width = output_width()
@@ -207,13 +199,15 @@ def command(
     settings = backend_settings(connect, None, profile, options)
     plan, trials = None, ()
     if plan_path is not None:
-        from isoplan.spec.compiler import compile_plan
+        from isoplan.spec.compiler import stream_plan
         from isoplan.spec.plan import load_plan
 
         plan = load_plan(plan_path)
-        trials = tuple(compile_plan(plan).trials)
+        trials = tuple(
+            stream_plan(plan).configuration_trials()
+        )  # what run checks: one per configuration
     cls = load_backend(backend)
-    report = preflight(cls, BackendOptions(plan=plan, settings=settings), trials, window)
+    report = cls.preflight(BackendOptions(plan=plan, settings=settings), trials, window=window)
     if report is None:
         raise UsageError(f"backend '{cls.name}' has no pre-flight check (the zenoh backend has)")
     click.echo(render(report, fmt, width or output_width()))
