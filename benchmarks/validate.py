@@ -5,7 +5,8 @@ Run: python benchmarks/validate.py
 Starts the installed console script as a fresh process (the start-up cost is the point),
 interleaved with the bare interpreter, 7 runs each, and prints min / median / max and the
 ratio of the minima, of wall times and of CPU times (the latter is steadier on a busy
-machine). Twice: with Python's bytecode cache (``__pycache__``, as every
+machine), and the same ratio for the floor of any pydantic program: one model with one
+field, defined and validated once (pydantic builds its schema machinery on the first model). Twice: with Python's bytecode cache (``__pycache__``, as every
 installed package has it: pip compiles site-packages, the first run writes the cache of a
 source tree) and with ``PYTHONDONTWRITEBYTECODE=1`` and no cache of isoplan's own modules
 (each run compiles them from source; pydantic and yaml keep their cache). Then checks that no
@@ -44,8 +45,12 @@ def _clear_cache() -> None:
             shutil.rmtree(cache, ignore_errors=True)
 
 
-def measure(cached: bool) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
-    """(validate (wall, CPU) times, import (wall, CPU) times), interleaved."""
+FLOOR = "import pydantic, yaml\nclass A(pydantic.BaseModel):\n    x: int\nA(x=1)"
+Times = list[tuple[float, float]]
+
+
+def measure(cached: bool) -> tuple[Times, Times, Times]:
+    """(validate, import, floor) (wall, CPU) times, interleaved."""
     env = dict(os.environ)
     if cached:
         env.pop("PYTHONDONTWRITEBYTECODE", None)
@@ -56,17 +61,19 @@ def measure(cached: bool) -> tuple[list[tuple[float, float]], list[tuple[float, 
     cmd = [exe, "validate", str(ROOT / "plans" / "full.yaml")]
     base_cmd = [sys.executable, "-c", "import pydantic, yaml"]
     _wall(cmd, env)  # writes the cache when allowed
-    times, base = [], []
+    times, base, floor = [], [], []
     for _ in range(RUNS):
         times.append(_wall(cmd, env))
         base.append(_wall(base_cmd, env))
-    return times, base
+        floor.append(_wall([sys.executable, "-c", FLOOR], env))
+    return times, base, floor
 
 
 def main() -> None:
     for cached, what in ((True, "with the bytecode cache"), (False, "compiling isoplan from source")):  # fmt: skip
-        runs, base_runs = measure(cached)
+        runs, base_runs, floor_runs = measure(cached)
         times, base = [w for w, _ in runs], [w for w, _ in base_runs]
+        floor = min(w for w, _ in floor_runs) / min(base)
         ratio = min(times) / min(base)
         cpu = min(c for _, c in runs) / min(c for _, c in base_runs)
         med = statistics.median(times)
@@ -74,7 +81,8 @@ def main() -> None:
         print(
             f"{what}: isoplan validate plans/full.yaml min {min(times):.3f} s, median {med:.3f} s, "
             f"max {max(times):.3f} s; 'import pydantic, yaml' min {min(base):.3f} s; "
-            f"validate / import = {ratio:.2f}x wall {verdict}, {cpu:.2f}x CPU time"
+            f"validate / import = {ratio:.2f}x wall {verdict}, {cpu:.2f}x CPU time; "
+            f"floor (one one-field pydantic model) / import = {floor:.2f}x wall"
         )
     probe = (
         "import sys; from isoplan.runner.cli import main; "
