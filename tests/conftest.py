@@ -15,6 +15,14 @@ if str(ROOT) not in sys.path:  # "--backend tests.fakes:FakeBackend" from any wo
     sys.path.insert(0, str(ROOT))
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under ``pytest -n N --dist loadgroup`` a module runs on one worker (its module-scoped
+    fixtures are made once), unless it names a group of its own (``xdist_group``)."""
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.module.__name__))
+
+
 @pytest.fixture(scope="module")
 def router() -> Iterator[str]:
     """A Python Zenoh session in router mode on a free 127.0.0.1 port (no scouting)."""

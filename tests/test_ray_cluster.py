@@ -39,7 +39,8 @@ ROOT = HERE.parent
 START_TIMEOUT = 180.0
 """Seconds the head may take to open its ports (a loaded 2-core machine)."""
 
-pytestmark = [pytest.mark.drake, pytest.mark.slow]
+# one Ray at a time on the machine: two on two cores starve each other's deadlines
+pytestmark = [pytest.mark.drake, pytest.mark.slow, pytest.mark.xdist_group("ray")]
 
 
 def _free_port() -> int:

@@ -33,7 +33,8 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 RAY = RunSettings(executor="ray")
 
-pytestmark = [pytest.mark.drake, pytest.mark.slow]
+# one Ray at a time on the machine: two on two cores starve each other's deadlines
+pytestmark = [pytest.mark.drake, pytest.mark.slow, pytest.mark.xdist_group("ray")]
 
 
 @pytest.fixture(scope="module")
