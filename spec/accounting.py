@@ -159,22 +159,28 @@ def attained_gap(trial: Trial, record: TrialRecord, goal: int) -> str:
 
     Categorical, so that trials failing the same way share one reason: no ground truth; the
     trial ended early (``aborted_by_robot``, ``time_limit``, ...) before a rest at the goal;
-    no rest at all; rests only away from the goal; a recording that ends inside the averaging
-    window; or a rest at the goal before the robot left its start (a closed path).
+    no rest at all; rests only away from the goal; a rest at the goal before the robot left
+    its start (a closed path); rests at the goal that an earlier goal took (goals take the
+    standstills in order, :func:`isoplan.spec.standstill.rest_matches`); or a recording
+    that ends inside the averaging window.
     """
     from isoplan.spec.standstill import (
         capture_radius,
         interval_centres,
-        standstill_intervals,
+        rest_matches,
         standstill_parameters,
-        turn_radius,
     )
 
     gt = np.asarray(record.ground_truth, dtype=float)
     if gt.ndim != 2 or gt.shape[0] == 0:
         return "no ground truth was recorded"
     speed, hold, average = standstill_parameters(trial)
-    intervals = standstill_intervals(gt, speed, hold, radius=turn_radius(trial))
+    intervals, matched, left_at = rest_matches(gt, trial)
+    if matched[goal] >= 0:  # a standstill at the goal, but no sample to average
+        return (
+            f"no ground-truth sample in the {average:g} s averaging window after the "
+            "standstill at the goal (the recording is too sparse there, or ends)"
+        )
     radius = capture_radius(trial)
     goal_xy = np.asarray(trial.command_poses[goal][:2], dtype=float)
     near = np.hypot(*(interval_centres(gt, intervals) - goal_xy).T) <= radius
@@ -188,14 +194,11 @@ def attained_gap(trial: Trial, record: TrialRecord, goal: int) -> str:
         if intervals.shape[0]:
             return f"{ended}the robot came to rest only away from the goal, never {rule}"
         return f"{ended}the robot never came to rest, position and heading, {rule}"
-    away = np.hypot(*(gt[:, 1:3] - gt[0, 1:3]).T) > radius
-    left_at = gt[np.argmax(away), 0] if away.any() else np.inf
-    after = intervals[near][intervals[near][:, 0] >= left_at]
-    if not after.size:
+    if not (near & (intervals[:, 0] >= left_at)).any():
         return "the robot rested at the goal only before it left its start"
     return (
-        f"no ground-truth sample in the {average:g} s averaging window after the "
-        "standstill at the goal (the recording is too sparse there, or ends)"
+        "the robot's rests at the goal were taken by earlier goals (goals take the "
+        "standstills in order, each after the one the goal before it took)"
     )
 
 

@@ -186,33 +186,28 @@ def capture_radius(trial: Trial) -> float:
     return trial.goal_tolerance if trial.goal_tolerance > 0 else 0.5 * trial.length_unit
 
 
-def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
-    """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3),
-    NaN where none is found (``isoplan.spec.accounting.attained_gap`` says why: the results
-    and ``isoplan trial`` show it).
+def rest_matches(ground_truth: np.ndarray, trial: Trial) -> tuple[np.ndarray, np.ndarray, float]:
+    """The standstill matched to each goal (ISO 18646-2 clause 5 [default]).
 
     A standstill needs every point of the footprint slow: :func:`standstill_intervals` with
     ``radius`` = half the footprint's diagonal (a turn on the spot is motion). Standstills
-    are matched to the stopping goals in order: goal i takes the first unused
-    standstill (after the robot has left its start) whose mean position lies within
-    :func:`capture_radius` of goal i. For every measured goal the attained pose is the mean
-    of the samples in ``[t_s + standstill_time, t_s + standstill_time + averaging_time]``
-    (t_s: start of the standstill); the orientation is the command heading plus the mean of
-    the wrapped differences to it, recast into (-180, 180].
+    are matched to the stopping goals in order: goal i takes the first unused standstill
+    (after the robot has left its start) whose mean position lies within
+    :func:`capture_radius` of goal i. Returns the standstills (K, 2), the index of the one
+    matched to each goal (-1: none, or a goal that neither stops nor is measured) and the
+    time the robot left its start (inf: never).
     """
-    from isoplan.spec.metrics.common import recast_deg
-
     gt = _check_ground_truth(ground_truth)
     goals = np.asarray(trial.command_poses, dtype=float).reshape(-1, 3)
-    out = np.full((goals.shape[0], 3), np.nan)
+    matched = np.full(goals.shape[0], -1)
     if goals.shape[0] == 0 or gt.shape[0] == 0:
-        return out
-    speed, hold, average = standstill_parameters(trial)
+        return np.empty((0, 2)), matched, float("inf")
+    speed, hold, _ = standstill_parameters(trial)
     intervals = standstill_intervals(gt, speed, hold, radius=turn_radius(trial))
-    t, xy = gt[:, 0], gt[:, 1:3]
+    xy = gt[:, 1:3]
     radius = capture_radius(trial)
     away = np.hypot(*(xy - xy[0]).T) > radius
-    left_at = t[np.argmax(away)] if away.any() else np.inf
+    left_at = float(gt[np.argmax(away), 0]) if away.any() else float("inf")
     centres = interval_centres(gt, intervals)
     cursor = 0
     for i, goal in enumerate(goals):
@@ -220,17 +215,42 @@ def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
             continue
         near = np.hypot(*(centres[cursor:] - goal[:2]).T) <= radius
         near &= intervals[cursor:, 0] >= left_at
-        if not near.any():
+        if near.any():
+            matched[i] = cursor + int(np.argmax(near))
+            cursor = matched[i] + 1
+    return intervals, matched, left_at
+
+
+def averaging_window(ground_truth: np.ndarray, interval: np.ndarray, trial: Trial) -> np.ndarray:
+    """Mask of the samples averaged into the attained pose of the standstill ``interval``:
+    ``[t_s + standstill_time, t_s + standstill_time + averaging_time]`` (clause 5 [default])."""
+    _, hold, average = standstill_parameters(trial)
+    t, start = ground_truth[:, 0], float(interval[0]) + hold
+    return (t >= start - TIME_EPS) & (t <= start + average + TIME_EPS)
+
+
+def attained_poses(ground_truth: np.ndarray, trial: Trial) -> np.ndarray:
+    """Attained pose per command pose (ISO 18646-2 clause 5 [default]), shape (goals, 3),
+    NaN where none is found (``isoplan.spec.accounting.attained_gap`` says why: the results
+    and ``isoplan trial`` show it).
+
+    For every measured goal with a standstill (:func:`rest_matches`) the attained pose is the
+    mean of the samples in its :func:`averaging_window`; the orientation is the command
+    heading plus the mean of the wrapped differences to it, recast into (-180, 180].
+    """
+    from isoplan.spec.metrics.common import recast_deg
+
+    gt = _check_ground_truth(ground_truth)
+    goals = np.asarray(trial.command_poses, dtype=float).reshape(-1, 3)
+    out = np.full((goals.shape[0], 3), np.nan)
+    intervals, matched, _ = rest_matches(gt, trial)
+    for i, goal in enumerate(goals):
+        if matched[i] < 0 or not trial.measured[i]:
             continue
-        k = cursor + int(np.argmax(near))
-        cursor = k + 1
-        if not trial.measured[i]:
-            continue
-        start = intervals[k, 0] + hold
-        sel = (t >= start - TIME_EPS) & (t <= start + average + TIME_EPS)
+        sel = averaging_window(gt, intervals[matched[i]], trial)
         if not sel.any():
             continue
         z = recast_deg(gt[sel, 3] - goal[2])
-        out[i, :2] = xy[sel].mean(axis=0)
+        out[i, :2] = gt[sel, 1:3].mean(axis=0)
         out[i, 2] = recast_deg(goal[2] + z.mean())
     return out

@@ -211,6 +211,11 @@ def test_attained_gap_names_the_cause() -> None:
     record.ground_truth = rest[~hole]
     assert np.isnan(attained_poses(record.ground_truth, trial)).all()
     assert attained_gap(trial, record, 0).startswith("no ground-truth sample in the 0.5 s averaging window")  # fmt: skip
+    twice = replace(trial, command_poses=((5.0, 0.0, 0.0),) * 2, stops=(True, True), measured=(True, True))  # fmt: skip
+    record.ground_truth = rest  # one rest at the goal, which the first of two goals there takes
+    assert not np.isnan(attained_poses(rest, twice)[0]).any()
+    assert np.isnan(attained_poses(rest, twice)[1]).all()
+    assert attained_gap(twice, record, 1).startswith("the robot's rests at the goal were taken by earlier goals")  # fmt: skip
     record.ground_truth = np.column_stack([t, 0 * t, 0 * t, 0 * t])  # never left P0
     closed = replace(trial, command_poses=((0.0, 0.0, 0.0),))
     assert attained_gap(closed, record, 0) == "the robot rested at the goal only before it left its start"  # fmt: skip
