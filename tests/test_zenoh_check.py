@@ -7,6 +7,7 @@ their fix; the run refused before any trial on a failing check."""
 from __future__ import annotations
 
 import json
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -236,6 +237,41 @@ def test_a_wrong_rmw_attachment_is_named(router: str) -> None:
     assert "sends the labelled rmw_zenoh attachment" in wrong.what
     assert wrong.fix.startswith("set attachment: labelled")
     assert auto.ok, auto.problems  # auto follows the robot
+
+
+def test_an_unreadable_rmw_attachment_is_named(router: str) -> None:
+    """Samples whose attachment is neither rmw_zenoh layout: a run refuses every one, so the
+    pre-flight says so (it used to count them as good samples)."""
+    import threading
+
+    from isoplan.backends import rosio
+    from isoplan.backends.zenoh.keys import KeyScheme
+    from isoplan.backends.zenoh.link import open_session
+
+    prof = profile("rmw_zenoh", topics={"cmd_vel": "cmd_vel", "ground_truth": "other/pose"})
+    server = serve(router, profile("rmw_zenoh"))
+    key = KeyScheme.from_profile(prof).publish_key("other/pose", "geometry_msgs/msg/PoseStamped")
+    session = open_session(LinkSettings(connect=(router,), mode="peer"))
+    stop = threading.Event()
+
+    def publish() -> None:  # 50 Hz with a 20-byte attachment (no rmw_zenoh release sends it)
+        while not stop.wait(0.02):
+            msg = rosio.pose_stamped(time.time_ns(), 1.0, 2.0, 0.0, "facility")
+            session.put(key, rosio.serialize(msg), attachment=bytes(20))
+
+    sender = threading.Thread(target=publish, daemon=True)
+    sender.start()
+    try:
+        report = check(router, prof)
+    finally:
+        stop.set()
+        sender.join()
+        session.close()
+        server.stop()
+    (bad,) = problems(report, "topics.ground_truth")
+    assert "samples with an attachment isoplan cannot read, and a run refuses them" in bad.what
+    assert "got 20" in bad.what and "docs/zenoh.md" in bad.fix
+    assert not report.ok
 
 
 def test_ground_truth_below_the_clause_8_rate_is_named(router: str) -> None:

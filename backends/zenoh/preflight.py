@@ -351,6 +351,14 @@ class _Check:
                 "ROS drops them too: is this topic published by a bridge? then set convention: ros2dds",
                 level="warning",
             )
+        if probe.bad_attachment:
+            self._problem(
+                r,
+                f"{probe.bad_attachment} samples with an attachment isoplan cannot read, and a "
+                f"run refuses them ({probe.attachment_error})",
+                "check the robot's rmw_zenoh release against docs/zenoh.md; a bridge's topics "
+                "need convention: ros2dds",
+            )
         self._judge_attachment(r, probe)
 
     def _judge_attachment(self, r: KeyResult, probe: Probe) -> None:

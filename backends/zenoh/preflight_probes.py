@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from isoplan.backends import rosio
+from isoplan.spec.errors import BackendProtocolError, TrialAborted
 from isoplan.spec.lab_profile import LabProfile
 
 from .keys import KeyScheme, attachment_style, decode_attachment
@@ -37,6 +38,8 @@ class Probe:
         self.undecodable = 0
         self.first_error = ""
         self.missing_attachment = 0
+        self.bad_attachment = 0
+        self.attachment_error = ""
 
     def __call__(self, sample: Any) -> None:
         recv = time.time_ns()
@@ -51,9 +54,15 @@ class Probe:
                     self.missing_attachment += 1
             else:
                 raw = attachment.to_bytes()
-                with contextlib.suppress(Exception):
+                try:
                     gid = decode_attachment(raw, key=key)[2]
-                    self.styles.add(attachment_style(raw) or "")
+                except BackendProtocolError as exc:  # a run refuses such samples
+                    with self.lock:
+                        self.bad_attachment += 1
+                        self.attachment_error = self.attachment_error or str(exc)
+                else:
+                    with self.lock:
+                        self.styles.add(attachment_style(raw) or "")
         msgtype = self.result.expected_type
         if self.attached:
             seen = ros_type_name(key.rsplit("/", 2)[-2]) if key.count("/") >= 2 else None
@@ -147,8 +156,6 @@ class ActionProbe(threading.Thread):
         """The error is a reply that does not decode (another distribution's types)."""
 
     def _ask(self, part: str, request: Any, response: str) -> bool:
-        from isoplan.spec.errors import BackendProtocolError, TrialAborted
-
         try:
             return self.client._call(part, request, response) is not None
         except (BackendProtocolError, TrialAborted) as exc:
