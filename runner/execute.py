@@ -446,9 +446,9 @@ def run_schedule(
     try:
         with ExitStack() as opened:
             executor = None
-            for segment in stepping.segments(pending):  # clause 9: widest first
-                if controller.stop_requested:
-                    break
+            segments = stepping.segments(pending)  # clause 9: widest first
+            # asked before the next segment is read: a stop never waits for its trials
+            while not controller.stop_requested and (segment := next(segments, None)):
                 todo = _step_down(store, run_id, segment, stairs, observer)
                 if not todo:
                     continue

@@ -42,13 +42,20 @@ def cluster() -> Iterator[str]:
     """One real local Ray for the module: 2 CPUs, 127.0.0.1 only, quiet; its GCS address."""
     os.environ[LOOPBACK_ENV] = "0"  # read when ray is imported (here, or by a subprocess)
     ray = import_ray()
-    ray.init(
-        num_cpus=2,
-        include_dashboard=False,
-        log_to_driver=False,
-        configure_logging=False,
-        runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join([str(HERE), str(ROOT)])}},
-    )
+    for attempt in range(3):  # Ray gives its raylet a fixed 30 s; a busy machine may need more
+        try:
+            ray.init(
+                num_cpus=2,
+                include_dashboard=False,
+                log_to_driver=False,
+                configure_logging=False,
+                runtime_env={"env_vars": {"PYTHONPATH": os.pathsep.join([str(HERE), str(ROOT)])}},
+            )
+            break
+        except Exception as exc:
+            ray.shutdown()
+            if "timed out during startup" not in str(exc) or attempt == 2:
+                raise
     try:
         yield ray.get_runtime_context().gcs_address
     finally:

@@ -26,12 +26,13 @@ ROOT = Path(__file__).resolve().parents[1]
 FAKE = "tests.fakes:FakeBackend"
 
 
-def cli(*args: str, columns: int = 80) -> subprocess.CompletedProcess[str]:
+def cli(*args: str, columns: int = 80, cwd: Path = ROOT) -> subprocess.CompletedProcess[str]:
     """``isoplan ARGS`` in a subprocess, stdout a pipe, ``COLUMNS`` as a newcomer's terminal."""
-    env = {**os.environ, "COLUMNS": str(columns)}
+    path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")]))
+    env = {**os.environ, "COLUMNS": str(columns), "PYTHONPATH": path}  # FAKE from any cwd
     return subprocess.run(
         [sys.executable, "-m", "isoplan.runner.cli", *args],
-        cwd=ROOT,
+        cwd=cwd,
         env=env,
         capture_output=True,
         text=True,
@@ -162,20 +163,22 @@ def _store_rows(store: Path, sql: str) -> list[tuple]:
 
 def test_a_newcomers_session_on_the_full_plan_fits_80_columns(tmp_path: Path) -> None:
     """validate, run, results, results --full, runs: plain pipe, COLUMNS=80."""
+    # in the lab's folder with a short store name, as a newcomer works (a path is one word:
+    # a long temporary one could not fit 80 columns)
     store = tmp_path / "lab.db"
     plan = str(ROOT / "plans" / "full.yaml")
     script = json.dumps({"order:3": ["robot"], "order:70": ["abort"] * 3})
     v = cli("validate", plan)
     assert v.returncode == 0 and "0 errors, 0 warnings" in v.stderr
-    r = cli("run", plan, "--backend", FAKE, "--store", str(store), "--no-bag", "-o", f"script={script}")  # fmt: skip
+    r = cli("run", plan, "--backend", FAKE, "--store", "lab.db", "--no-bag", "-o", f"script={script}", cwd=tmp_path)  # fmt: skip
     # exit 3: the fake's straight runs cannot give every result (e.g. no detection distance),
     # and the run says which and why before its summary
     assert r.returncode == 3, r.stderr
     assert re.search(r"\n\d+ of 500 scheduled results not computed \(exit 3;", r.stdout)
-    results = cli("results", "last", "--store", str(store))
-    full = cli("results", "last", "--store", str(store), "--full")
-    plain = cli("results", "last", "--store", str(store), "--format", "plain")
-    runs = cli("runs", "--store", str(store))
+    results = cli("results", "last", "--store", "lab.db", cwd=tmp_path)
+    full = cli("results", "last", "--store", "lab.db", "--full", cwd=tmp_path)
+    plain = cli("results", "last", "--store", "lab.db", "--format", "plain", cwd=tmp_path)
+    runs = cli("runs", "--store", "lab.db", cwd=tmp_path)
     for proc, code in ((r, 3), (results, 3), (full, 3), (plain, 3), (runs, 0)):
         assert proc.returncode == code, proc.stderr
         too_long = [line for line in proc.stdout.splitlines() if len(line) > 80]
