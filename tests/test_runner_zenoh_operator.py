@@ -4,6 +4,7 @@ start still outside the tolerance afterwards is recorded as a clause-4 finding (
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
@@ -42,6 +43,7 @@ def test_a_zenoh_operator_request_is_recorded_by_the_runner(router: str, tmp_pat
     # still 0.4 m from P0 after the operator: a clause-4 finding on the trial, not an abort
     assert row.outcome == "completed" and record is not None
     (finding,) = [e for e in record.events if e.kind == "start_outside_tolerance"]
-    assert "0.4" in finding.detail
+    found = re.match(r"start (\d+\.\d+) m / ", finding.detail)
+    assert found and abs(float(found[1]) - 0.4) < 0.01, finding.detail  # measured, with noise
     assert len(asked) == 1 and "place the robot at P0" in asked[0]
     assert [(c["step"], c["by"], c["source"], c["attempt"]) for c in conf] == [(asked[0], "operator", "backend", 1)]  # fmt: skip

@@ -406,8 +406,10 @@ class SimRobotServer:
             ahead = (self.sim_t - sim0) / s.speed_factor - (time.monotonic() - wall0)
             if ahead > 0:
                 time.sleep(ahead)
-            elif ahead < -0.5:  # cannot keep up: re-anchor instead of bursting
-                wall0, sim0 = time.monotonic(), self.sim_t
+            else:  # behind: still let the navigators' query callbacks take the lock
+                time.sleep(0)
+                if ahead < -0.5:  # cannot keep up: re-anchor instead of bursting
+                    wall0, sim0 = time.monotonic(), self.sim_t
 
     def _publish_state(self, state: Any, stamp: int, step: int) -> None:
         """Publish one step: ground truth, odometry, new contacts and refusals.
