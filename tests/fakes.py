@@ -374,7 +374,7 @@ class FakeBackend(Backend):
         if action == "robot":
             raise RobotFailure("robot reported: localisation lost")
         if action == "hang":
-            time.sleep(deadline + 5.0)
+            time.sleep(deadline + 60.0)
         if action == "crash":
             os._exit(3)
         if action == "block":  # a native call that ignores the runner's deadline signal

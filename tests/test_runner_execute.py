@@ -81,7 +81,8 @@ def test_a_hanging_backend_hits_the_wall_clock_deadline(tmp_path: Path) -> None:
     store, rid, _, _ = _run(tmp_path, trials, _factory({"order:0": ["hang", "hang"]}), settings)
     rows = store.trials(rid)
     assert rows[0].outcome == "infrastructure_error" and "deadline" in rows[0].reason
-    assert rows[0].attempts == 2 and (rows[0].wall_s or 0) < 3.0
+    # cut at the deadline: an attempt it did not cut would sleep a minute more (fakes "hang")
+    assert rows[0].attempts == 2 and (rows[0].wall_s or 0) < 30.0
     assert rows[1].outcome == "completed"  # the backend was restarted and went on
 
 

@@ -165,10 +165,15 @@ def test_the_time_limit_cancels_the_goal_and_stops_the_robot(router: str) -> Non
         record = be.execute(trial, deadline=30)
         time.sleep(1.0)
         x_after = be._pose_F()[1]
+        time.sleep(0.5)
+        x_later = be._pose_F()[1]
     assert record.termination == "time_limit"
     stopped = [e.detail for e in record.events if e.kind == "robot_stopped"]
     assert stopped == ["NavigateToPose goal canceled".join(["nav2_msgs/action/", ""]), "zero Twist on cmd_vel"]  # fmt: skip
-    assert x_after == pytest.approx(record.ground_truth[-1, 1], abs=0.15)  # braked, not driving
+    # braked, not driving on: at rest a second after its trial ended, short of the 3 m goal
+    # (a robot that drove on at 0.5 m/s would still move; how far it braked depends on load)
+    assert abs(x_later - x_after) < 0.005, (x_after, x_later)
+    assert x_after < trial.command_poses[0][0] - 1.0, x_after
 
 
 def test_rejected_goals_while_busy_and_preemption(router: str) -> None:
