@@ -152,3 +152,15 @@ def open_session(link: LinkSettings) -> Any:
 def zenoh_reason(exc: BaseException) -> str:
     """A Zenoh error's text without the Rust source location zenoh appends (`` at /…``)."""
     return str(exc).split(" at /")[0]
+
+
+ZENOH_TIMEOUT = "Timeout"
+"""The error reply Zenoh gives a query that a matched queryable did not answer in time."""
+
+
+def reply_error(reply: Any) -> str | None:
+    """The text of a query's error reply, or None when it is Zenoh's timeout: nobody answered
+    in time (a server that died before its declaration expired, or one too busy), which the
+    caller treats as no answer at all."""
+    why = reply.err.payload.to_bytes().decode(errors="replace")
+    return None if why == ZENOH_TIMEOUT else why

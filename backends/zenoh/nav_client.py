@@ -23,6 +23,7 @@ from isoplan.spec.errors import BackendProtocolError, TrialAborted
 
 from .action import ACCEPTED, STATUS_NAMES, TERMINAL, UNKNOWN, Codec, goal_id_of, result_error
 from .keys import Attacher, AttachmentStyle, KeyScheme
+from .link import reply_error
 
 SEND_TIMEOUT = 5.0
 """s (wall clock) to wait for the reply to ``send_goal`` or ``cancel_goal``."""
@@ -102,7 +103,8 @@ class NavClient:
         return self._attacher.next(time.time_ns()) if self._attacher is not None else None
 
     def _call(self, part: str, request: Any, response_type: str) -> Any:
-        """One service round trip; the decoded response, or None when nobody answered."""
+        """One service round trip; the decoded response, or None when nobody answered in time
+        (no server, or Zenoh's timeout: :func:`.link.reply_error`)."""
         key = self.key[part]
         replies = self.session.get(
             key,
@@ -112,10 +114,10 @@ class NavClient:
         )
         for reply in replies:
             if reply.ok is None:
-                raise TrialAborted(
-                    f"{key}: the robot's action server replied with an error: "
-                    f"{reply.err.payload.to_bytes().decode(errors='replace')}"
-                )
+                why = reply_error(reply)
+                if why is None:
+                    return None
+                raise TrialAborted(f"{key}: the robot's action server replied with an error: {why}")
             return self.codec.decode(reply.ok.payload.to_bytes(), response_type)
         return None
 

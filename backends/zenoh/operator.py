@@ -16,11 +16,9 @@ from typing import Any
 
 from isoplan.spec.errors import TrialAborted
 
+from .link import reply_error
+
 Prompt = Callable[[str], bool]
-
-
-ZENOH_TIMEOUT = "Timeout"
-"""The error reply Zenoh gives a query that a matched queryable did not answer in time."""
 
 
 def offer_trial(session: Any, key: str, trial: Any, wait: float) -> str | None:
@@ -29,9 +27,9 @@ def offer_trial(session: Any, key: str, trial: Any, wait: float) -> str | None:
 
     A simulated robot builds the trial's world before it answers (seconds on a busy host,
     more after a restart), so the query waits up to ``wait`` s; with no simulated robot on
-    the channel it returns at once. A channel whose server never answers (Zenoh's
-    ``Timeout``: a robot that died, its declaration not yet expired) is one nothing serves:
-    the trial then finds out what the robot sends. Raises TrialAborted when the robot
+    the channel it returns at once. A channel whose server never answers
+    (:func:`.link.reply_error`) is one nothing serves: the trial then finds out what the
+    robot sends. Raises TrialAborted when the robot
     refuses the trial."""
     import json
 
@@ -39,8 +37,8 @@ def offer_trial(session: Any, key: str, trial: Any, wait: float) -> str | None:
     for reply in session.get(key, payload=payload, timeout=wait):
         if reply.ok is not None:
             return reply.ok.payload.to_bytes().decode(errors="replace")
-        why = reply.err.payload.to_bytes().decode(errors="replace")
-        if why == ZENOH_TIMEOUT:
+        why = reply_error(reply)
+        if why is None:
             return None
         raise TrialAborted(f"{key}: the simulated robot refused trial {trial.trial_id}: {why}")
     return None
