@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from isoplan.backends import rosio
+from isoplan.spec.errors import BackendUnavailable, TrialAborted
 from isoplan.spec.lab_profile import LabProfile
 
 from .keys import (
@@ -45,7 +46,8 @@ from .keys import (
     strip_slashes,
     type_hash,
 )
-from .link import LinkSettings, zenoh_reason
+from .link import LinkSettings, open_session, zenoh_reason
+from .operator import offer_trial
 from .preflight_probes import ActionProbe, KeyLog, Probe, sample_rate
 from .preflight_report import KeyResult, Needs, PreflightReport, Problem
 from .ros_graph import GraphEntity, parse_token, ros_type_name
@@ -81,10 +83,6 @@ def check_robot(
     """Run the pre-flight check; ``offer``: a Trial offered on the emulated operator channel
     first, so that a simulated robot builds its world and publishes (a real robot has no such
     channel). Raises ``BackendUnavailable`` when the Zenoh session cannot be opened."""
-    from isoplan.spec.errors import BackendUnavailable
-
-    from .link import open_session
-
     needs = needs or Needs()
     try:
         session = open_session(link)
@@ -172,10 +170,6 @@ class _Check:
 
     def _offer(self, trial: Any) -> None:
         """The emulated operator channel: a simulated robot sets the trial's world up."""
-        from isoplan.spec.errors import TrialAborted
-
-        from .operator import offer_trial
-
         key = self.keys.isoplan_key(TRIAL_CHANNEL)
         try:
             answer = offer_trial(self.session, key, trial, self.profile.timeouts.reconnect)

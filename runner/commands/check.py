@@ -203,9 +203,7 @@ def command(
         from isoplan.spec.plan import load_plan
 
         plan = load_plan(plan_path)
-        trials = tuple(
-            stream_plan(plan).configuration_trials()
-        )  # what run checks: one per configuration
+        trials = stream_plan(plan).configuration_trials()  # as run checks: one per configuration
     cls = load_backend(backend)
     report = cls.preflight(BackendOptions(plan=plan, settings=settings), trials, window=window)
     if report is None:
